@@ -1,0 +1,67 @@
+"""`BeamBatch`: one pass's photon beams, the record that crosses from the CPU to the GPU.
+
+A beam is a segment x(v) = origin + v·direction, 0 ≤ v ≤ length, carrying `power` at its
+start (uncollided flux; Tr_b(v) is applied by the estimator). Power is already divided by the
+number of light paths of the pass. The firewall in `BeamBatch.build` drops beams that would
+poison a running average (non-finite values, zero power, zero length) and counts them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BEAM_DTYPE = np.dtype([
+    # Filled by the shooter:
+    ("origin", np.float64, 3),     # start point, world space, m
+    ("direction", np.float64, 3),  # unit travel direction
+    ("length", np.float64),        # segment length, m (> 0)
+    ("power", np.float64, 3),      # flux at the start, W (≥ 0)
+    ("medium", np.int32),          # medium id the beam lies in
+    ("bounce", np.int32),          # scattering events before this segment (0 = from a light)
+    ("path", np.int32),            # light path index within the pass (for diagnostics)
+])
+
+
+@dataclass(frozen=True)
+class BeamBatch:
+    """A structured array of `BEAM_DTYPE` plus the firewall's count of dropped beams."""
+
+    data: np.ndarray
+    dropped_nonfinite: int = 0
+    dropped_empty: int = 0
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, field: str) -> np.ndarray:
+        return self.data[field]
+
+    @staticmethod
+    def empty() -> BeamBatch:
+        return BeamBatch(np.zeros(0, BEAM_DTYPE))
+
+    @staticmethod
+    def build(origin, direction, length, power, medium, bounce, path) -> BeamBatch:
+        """Assemble a batch and apply the firewall (invariants: finite, length > 0,
+        power ≥ 0 and not all zero)."""
+        data = np.zeros(len(length), BEAM_DTYPE)
+        data["origin"], data["direction"], data["length"] = origin, direction, length
+        data["power"], data["medium"], data["bounce"], data["path"] = power, medium, bounce, path
+        finite = (np.all(np.isfinite(data["origin"]), axis=1)
+                  & np.all(np.isfinite(data["direction"]), axis=1)
+                  & np.isfinite(data["length"]) & np.all(np.isfinite(data["power"]), axis=1))
+        data["power"][~finite] = 0.0
+        nonempty = (data["length"] > 0) & np.all(data["power"] >= 0, axis=1) \
+            & np.any(data["power"] > 0, axis=1)
+        keep = finite & nonempty
+        return BeamBatch(data[keep], int((~finite).sum()), int((finite & ~nonempty).sum()))
+
+    @staticmethod
+    def concatenate(batches: list[BeamBatch]) -> BeamBatch:
+        if not batches:
+            return BeamBatch.empty()
+        return BeamBatch(np.concatenate([b.data for b in batches]),
+                         sum(b.dropped_nonfinite for b in batches),
+                         sum(b.dropped_empty for b in batches))

@@ -1,0 +1,186 @@
+"""The `beamviz` command: render | info | bench. Bad input exits 2 with one line."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from beamviz.errors import BeamvizInputError
+from beamviz.scene import model as m
+
+EXIT_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {value}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _alpha(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own exit code is 2 as well
+        self.exit(EXIT_INPUT, f"beamviz: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="beamviz", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    render = sub.add_parser("render", help="render a scene headless to EXR (and PNG)")
+    render.add_argument("scene", type=Path, help="scene file (TOML)")
+    render.add_argument("-o", "--output", type=Path, required=True, help="linear EXR output")
+    render.add_argument("--png", type=Path, help="also write a tonemapped PNG")
+    render.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    render.add_argument("--passes", type=_positive_int)
+    render.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
+                        help="stop after the pass that crosses this many seconds")
+    render.add_argument("--beams-per-pass", type=_positive_int, help="light paths per pass")
+    render.add_argument("--width", type=_positive_int)
+    render.add_argument("--height", type=_positive_int)
+    render.add_argument("--radius", type=_positive_float, help="initial beam radius, m")
+    render.add_argument("--alpha", type=_alpha, help="radius reduction α in (0, 1]")
+    render.add_argument("--seed", type=_nonneg_int)
+    render.add_argument("--max-bounces", type=_nonneg_int)
+    render.add_argument("--kernel", choices=m.KERNELS)
+    render.add_argument("--backend", choices=("cpu",), default="cpu",
+                        help="cpu: the float64 reference renderer")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
+    info.add_argument("scene", type=Path)
+    return parser
+
+
+def _apply_overrides(scene: m.Scene, args: argparse.Namespace) -> m.Scene:
+    film = scene.film
+    if args.width is not None:
+        film = replace(film, width=args.width)
+    if args.height is not None:
+        film = replace(film, height=args.height)
+    settings = scene.render
+    for key in ("passes", "beams_per_pass", "radius", "alpha", "seed", "max_bounces", "kernel"):
+        value = getattr(args, key)
+        if value is not None:
+            settings = replace(settings, **{key: value})
+    return replace(scene, film=film, render=settings)
+
+
+def _check_output(path: Path, flag: str) -> None:
+    if not path.parent.exists():
+        raise BeamvizInputError(f"{flag} {path}: folder {path.parent} does not exist")
+    if path.is_dir():
+        raise BeamvizInputError(f"{flag} {path}: is a folder, expected a file name")
+
+
+def _render(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from beamviz.output.exr import write_exr
+    from beamviz.output.png import write_png
+    from beamviz.render import Renderer
+    from beamviz.render_cpu import CpuBackend
+    from beamviz.scene.load import load_scene
+    from beamviz.scene.prepare import prepare
+
+    if args.output.suffix.lower() != ".exr":
+        raise BeamvizInputError(f"-o {args.output}: the output must end in .exr")
+    _check_output(args.output, "-o")
+    if args.png is not None:
+        _check_output(args.png, "--png")
+    scene = _apply_overrides(load_scene(args.scene), args)
+    t0 = time.perf_counter()
+    prepared = prepare(scene)
+    prepare_s = time.perf_counter() - t0
+    renderer = Renderer(prepared, CpuBackend(prepared))
+    passes = scene.render.passes
+    bar = tqdm(total=passes, unit="pass", disable=args.quiet, file=sys.stderr,
+               desc=Path(scene.source).stem)
+    interrupted = False
+    t1 = time.perf_counter()
+    try:
+        renderer.run(passes, time_budget=args.time_budget, on_pass=lambda i: bar.update(1))
+    except KeyboardInterrupt:
+        interrupted = True  # keep what the finished passes hold
+    finally:
+        bar.close()
+    render_s = time.perf_counter() - t1
+    done = renderer.average.passes
+    meta = {
+        "scene": scene.source, "seed": scene.render.seed, "passes": done,
+        "beams_per_pass": scene.render.beams_per_pass, "radius": scene.render.radius,
+        "alpha": scene.render.alpha, "backend": renderer.backend.name,
+        "complete": "no" if interrupted else "yes",
+    }
+    if done:
+        write_exr(args.output, renderer.image, meta)
+        if args.png is not None:
+            write_png(args.png, renderer.image, args.exposure)
+    renderer.close()
+    c = renderer.counters.values
+    print(
+        f"beamviz: {done} passes, {int(c['Shooter/beams'])} beams "
+        f"({int(c['Shooter/light paths'])} light paths) in {render_s:.2f} s: "
+        f"prepare {prepare_s:.2f} s, shoot {c['Time/shoot s']:.2f} s, "
+        f"{renderer.backend.name} {c[f'Time/{renderer.backend.name} s']:.2f} s; "
+        f"final radius {renderer.last_radius:.3g} m"
+        + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)"),
+        file=sys.stderr,
+    )
+    print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
+    if interrupted:
+        print(f"beamviz: interrupted after {done} passes", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from beamviz.plan import plan_for
+    from beamviz.scene.load import load_scene
+    from beamviz.scene.prepare import prepare
+
+    prepared = prepare(load_scene(args.scene))
+    print(plan_for(prepared).describe())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "render":
+            return _render(args)
+        return _info(args)
+    except BeamvizInputError as err:
+        print(f"beamviz: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

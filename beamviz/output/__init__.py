@@ -1,0 +1,1 @@
+"""Image files: linear EXR with metadata, tonemapped PNG; every write is atomic."""

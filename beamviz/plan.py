@@ -1,0 +1,73 @@
+"""Which effects a prepared scene calls for, and why; the renderer follows this plan.
+
+The plan is derived from the prepared scene alone, so a scene never pays for a stage it does
+not contain, and `beamviz info` can say what will be simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from beamviz.scene.prepare import DIFFUSE, PreparedScene
+
+
+@dataclass(frozen=True)
+class Effect:
+    on: bool
+    why: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One `Effect` per stage."""
+
+    photon_beams: Effect
+    multiple_scattering: Effect
+    surface_direct_light: Effect
+    medium_attenuation: Effect
+    heterogeneous_media: Effect
+
+    def describe(self) -> str:
+        lines = []
+        for name, effect in self.__dict__.items():
+            lines.append(f"{name.replace('_', ' '):22s} {'on ' if effect.on else 'off'}  "
+                         f"{effect.why}")
+        return "\n".join(lines)
+
+
+def plan_for(prepared: PreparedScene) -> Plan:
+    media = prepared.media
+    names = media.names
+    scattering = [n for n, s in zip(names, media.scatters, strict=True) if s]
+    lit = bool(np.any(prepared.lights.power > 0))
+    if not names:
+        beams = Effect(False, "the scene has no medium")
+    elif not scattering:
+        beams = Effect(False, "every medium only absorbs (σs = 0): nothing scatters light")
+    elif not lit:
+        beams = Effect(False, "every light has zero power")
+    else:
+        beams = Effect(True, f"scattering media: {', '.join(scattering)}")
+
+    max_b = prepared.settings.max_bounces
+    has_scatterer = bool(scattering) or bool(np.any(prepared.surfaces.kind == DIFFUSE))
+    if not beams.on:
+        multi = Effect(False, "no photon beams are traced")
+    elif max_b == 0:
+        multi = Effect(False, "max_bounces = 0: single scattering only")
+    elif not has_scatterer:
+        multi = Effect(False, "nothing scatters a second time")
+    else:
+        multi = Effect(True, f"up to {max_b} scattering events per light path")
+
+    diffuse = int(np.sum(prepared.surfaces.kind == DIFFUSE))
+    surface = (Effect(True, f"{diffuse} diffuse surface(s), shadow rays to "
+                            f"{prepared.lights.count} light(s)")
+               if diffuse else Effect(False, "no diffuse surface"))
+    attenuating = [n for n, st in zip(names, media.sigma_t, strict=True) if np.any(st > 0)]
+    atten = (Effect(True, f"analytic transmittance through {', '.join(attenuating)}")
+             if attenuating else Effect(False, "no medium attenuates"))
+    hetero = Effect(False, "every medium is homogeneous: no deep shadow maps are built")
+    return Plan(beams, multi, surface, atten, hetero)

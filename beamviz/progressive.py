@@ -1,0 +1,48 @@
+"""The progressive schedule and the running average.
+
+Radius rule (Knaus & Zwicker 2011, adopted by PPB; theory.md §3.1), passes numbered from 1:
+r_{i+1}^D = r_i^D (i + α)/(i + 1), i.e. r_i^D = r_1^D ∏_{k=1}^{i-1} (k + α)/(k + 1), with D the
+blur dimension of the estimator (1 for Beam×Beam 1D).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+RADIUS_MIN = 1e-7  # floor on any radius: kernels ∝ r^-D must not overflow (SmallUPBP's clamp)
+
+
+def radius_at(pass_index: int, r1: float, alpha: float, dimension: int = 1) -> float:
+    """Radius of pass `pass_index` (≥ 1) from the exact product, floored at RADIUS_MIN.
+
+    The product equals Γ(i + α) / (Γ(1 + α) Γ(i + 1)); it is evaluated through lgamma so
+    thousands of passes cost nothing and do not accumulate rounding.
+    """
+    if pass_index < 1:
+        raise ValueError(f"passes are numbered from 1, got {pass_index}")
+    if not 0.0 < alpha <= 1.0:
+        raise ValueError(f"alpha must be in (0, 1], got {alpha}")
+    i = pass_index
+    log_ratio = math.lgamma(i + alpha) - math.lgamma(1.0 + alpha) - math.lgamma(i + 1.0)
+    return max(r1 * math.exp(log_ratio / dimension), RADIUS_MIN)
+
+
+class RunningAverage:
+    """Float64 running sum of per-pass images; `mean` is what the display shows.
+
+    A float64 sum keeps the low bits over thousands of passes (theory.md §4.4).
+    """
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.sum = np.zeros(shape, np.float64)
+        self.passes = 0
+
+    def add(self, image: np.ndarray) -> None:
+        self.sum += image
+        self.passes += 1
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.sum / max(self.passes, 1)

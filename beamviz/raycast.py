@@ -1,0 +1,62 @@
+"""The ray engine: Embree (through embreex) over the prepared scene's triangles.
+
+Embree works in float32, so rays are cast from origins nudged off their surface by the
+scene's ray epsilon; every caller gets float64 distances back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from embreex import mesh_construction, rtcore_scene
+
+MISS = -1
+
+
+class RayEngine:
+    """Nearest-hit queries against a fixed set of triangles.
+
+    Parameters
+    ----------
+    triangles : (T, 3, 3) float64
+        Triangle corners in world space.
+    """
+
+    def __init__(self, triangles: np.ndarray) -> None:
+        self.triangle_count = len(triangles)
+        self._scene = None
+        if self.triangle_count:
+            self._scene = rtcore_scene.EmbreeScene()
+            mesh_construction.TriangleMesh(self._scene, np.ascontiguousarray(triangles, np.float32))
+
+    def intersect(self, origins: np.ndarray, directions: np.ndarray,
+                  tmax: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest hit of each ray.
+
+        Parameters
+        ----------
+        origins, directions : (N, 3) float64
+            Ray origins and unit directions.
+        tmax : (N,) float64, optional
+            Hits beyond this distance are ignored.
+
+        Returns
+        -------
+        t : (N,) float64, distance to the hit, ``inf`` where nothing was hit.
+        triangle : (N,) int64, index of the hit triangle, `MISS` (-1) where nothing was hit.
+        """
+        n = len(origins)
+        t = np.full(n, np.inf)
+        tri = np.full(n, MISS, dtype=np.int64)
+        if n == 0 or self._scene is None:
+            return t, tri
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        if tmax is None:
+            result = self._scene.run(o, d, output=1)
+        else:
+            far = np.ascontiguousarray(np.minimum(tmax, 3e37), np.float32)
+            result = self._scene.run(o, d, dists=far, output=1)
+        hit = result["geomID"] >= 0
+        t[hit] = result["tfar"][hit]
+        tri[hit] = result["primID"][hit]
+        return t, tri

@@ -1,0 +1,118 @@
+"""The progressive renderer: `Renderer.run_pass(i)` shoots, evaluates and accumulates pass i.
+
+It joins the CPU shooter with a backend that turns beams into a pass image (the CPU reference
+or the GPU rasterizer); the radius comes from the one schedule function and the displayed
+image is the float64 running average of the passes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from beamviz.beams import BeamBatch
+from beamviz.progressive import RunningAverage, radius_at
+from beamviz.scene.prepare import PreparedScene
+from beamviz.shoot.rng import STREAM_CAMERA, pass_rng
+from beamviz.shoot.shooter import shoot_pass
+
+BB1D_DIMENSION = 1
+
+
+class Backend(Protocol):
+    name: str
+
+    def render_pass(self, beams: BeamBatch, radius: float,
+                    jitter: tuple[float, float]) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+def pass_jitter(prepared: PreparedScene, pass_index: int) -> tuple[float, float]:
+    """Sub-pixel offset of pass i, in pixels in [-0.5, 0.5); zero when jitter is off."""
+    if not prepared.settings.jitter:
+        return (0.0, 0.0)
+    dx, dy = pass_rng(prepared.settings.seed, pass_index, STREAM_CAMERA).random(2) - 0.5
+    return (float(dx), float(dy))
+
+
+@dataclass
+class Counters:
+    """Named counters in `Category/Name` form (pbrt style), printed in the summary."""
+
+    values: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+
+    def add(self, name: str, amount: float = 1.0) -> None:
+        self.values[name] += amount
+
+    def summary(self) -> str:
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in sorted(self.values.items()))
+
+
+def _fmt(v: float) -> str:
+    return f"{int(v)}" if float(v).is_integer() else f"{v:.3g}"
+
+
+class Renderer:
+    """Progressive rendering of one prepared scene with one backend."""
+
+    def __init__(self, prepared: PreparedScene, backend: Backend) -> None:
+        self.prepared = prepared
+        self.backend = backend
+        cam = prepared.camera
+        self.average = RunningAverage((cam.height, cam.width, 3))
+        self.counters = Counters()
+        self.last_radius = prepared.settings.radius
+
+    def radius(self, pass_index: int) -> float:
+        s = self.prepared.settings
+        return radius_at(pass_index, s.radius, s.alpha, BB1D_DIMENSION)
+
+    def run_pass(self, pass_index: int) -> np.ndarray:
+        """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
+        t0 = time.perf_counter()
+        shot = shoot_pass(self.prepared, pass_index)
+        t1 = time.perf_counter()
+        radius = self.radius(pass_index)
+        image = self.backend.render_pass(shot.beams, radius, pass_jitter(self.prepared,
+                                                                          pass_index))
+        t2 = time.perf_counter()
+        finite = np.isfinite(image)
+        if not finite.all():  # firewall: one NaN would poison the average forever
+            self.counters.add("Firewall/non-finite pixels dropped", int((~finite).sum()))
+            image = np.where(finite, image, 0.0)
+        self.average.add(image)
+        c = self.counters
+        c.add("Shooter/light paths", shot.paths)
+        c.add("Shooter/beams", len(shot.beams))
+        c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
+        c.add("Time/shoot s", t1 - t0)
+        c.add(f"Time/{self.backend.name} s", t2 - t1)
+        self.last_radius = radius
+        return image
+
+    def run(self, passes: int, *, time_budget: float | None = None,
+            on_pass: Callable[[int], None] | None = None) -> int:
+        """Run passes 1..passes (continuing after those already done); stop after the pass
+        that crosses `time_budget` seconds. Returns the number of passes accumulated."""
+        start = time.perf_counter()
+        first = self.average.passes + 1
+        for i in range(first, passes + 1):
+            self.run_pass(i)
+            if on_pass is not None:
+                on_pass(i)
+            if time_budget is not None and time.perf_counter() - start >= time_budget:
+                break
+        return self.average.passes
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.average.mean
+
+    def close(self) -> None:
+        self.backend.close()

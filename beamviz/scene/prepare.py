@@ -1,0 +1,250 @@
+"""`prepare()`: the only place render-time values are derived from the authored scene.
+
+It computes σt and albedo per medium, tessellates every shape, turns medium boxes into
+invisible boundary surfaces, decides which medium lies on each side of every triangle, and
+builds the ray engine. The shooter, the CPU reference and the GPU all read `PreparedScene`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from beamviz.camera import PinholeCamera
+from beamviz.raycast import MISS, RayEngine
+from beamviz.scene import geometry
+from beamviz.scene import model as m
+
+VACUUM = -1
+
+# Material codes shared with the GPU (passed to GLSL as defines).
+NULL, DIFFUSE, MIRROR, DIELECTRIC = 0, 1, 2, 3
+LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL = 0, 1, 2
+
+# A fixed, irrational-looking direction for inside/outside queries, so it is unlikely to
+# graze an edge of axis-aligned geometry.
+_PROBE_DIR = np.array([0.5773502691896258, 0.5831237718815221, 0.5714910599372694])
+_PROBE_DIR = _PROBE_DIR / np.linalg.norm(_PROBE_DIR)
+
+
+@dataclass(frozen=True)
+class MediaTable:
+    """Per-medium render values, indexed by medium id (VACUUM = -1 is no medium).
+
+    sigma_a, sigma_s, sigma_t : (M, 3) float64, 1/m.
+    g : (M,) float64, HG asymmetry.
+    grey : (M,) bool, σt equal in all channels (free flight needs no spectral weighting).
+    scatters : (M,) bool, σs > 0 in some channel (only these media get beams).
+    names : medium names, in scene order.
+    """
+
+    sigma_a: np.ndarray
+    sigma_s: np.ndarray
+    sigma_t: np.ndarray
+    g: np.ndarray
+    grey: np.ndarray
+    scatters: np.ndarray
+    names: tuple[str, ...]
+
+    @property
+    def count(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
+class SurfaceTable:
+    """Per-surface values (the scene's shapes, then one invisible box per boxed medium).
+
+    kind : (S,) int, NULL / DIFFUSE / MIRROR / DIELECTRIC.
+    albedo : (S, 3) float64 (diffuse only).
+    ior : (S,) float64, inside over outside (dielectric only).
+    front_medium, back_medium : (S,) int, medium on the side the normal points to, and behind.
+    labels : e.g. "shape[2]" or "medium[0].box", for messages and counters.
+    """
+
+    kind: np.ndarray
+    albedo: np.ndarray
+    ior: np.ndarray
+    front_medium: np.ndarray
+    back_medium: np.ndarray
+    labels: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class LightTable:
+    """Per-light emission values.
+
+    kind : (L,) int, LIGHT_POINT / LIGHT_SPOT / LIGHT_DIRECTIONAL.
+    position : (L, 3) point/spot position, or the aperture centre of a directional light.
+    direction : (L, 3) unit spot axis / directional travel direction (zero for points).
+    cos_max : (L,) cosine of the spot half-angle (-1 for point lights).
+    aperture_radius : (L,) directional lights only.
+    power : (L, 3) emitted flux per channel, W.
+    intensity : (L, 3) W/sr for point/spot lights; irradiance W/m² for directional lights.
+    medium : (L,) medium id at the light position (aperture centre for directional).
+    """
+
+    kind: np.ndarray
+    position: np.ndarray
+    direction: np.ndarray
+    cos_max: np.ndarray
+    aperture_radius: np.ndarray
+    power: np.ndarray
+    intensity: np.ndarray
+    medium: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.kind)
+
+
+@dataclass(frozen=True)
+class PreparedScene:
+    """Everything the renderer needs, derived once from a `Scene`."""
+
+    scene: m.Scene
+    camera: PinholeCamera
+    media: MediaTable
+    surfaces: SurfaceTable
+    lights: LightTable
+    triangles: np.ndarray  # (T, 3, 3) float64 corners
+    triangle_normal: np.ndarray  # (T, 3) unit geometric normal (points to the front side)
+    triangle_surface: np.ndarray  # (T,) surface index
+    bounds: tuple[np.ndarray, np.ndarray]  # world AABB of geometry, lights and camera
+    ray_epsilon: float  # offset for rays leaving a surface, m
+    camera_medium: int
+    engine: RayEngine
+
+    @property
+    def settings(self) -> m.RenderSettings:
+        return self.scene.render
+
+    @property
+    def extent(self) -> float:
+        return float(np.linalg.norm(self.bounds[1] - self.bounds[0]))
+
+    def medium_at(self, points: np.ndarray) -> np.ndarray:
+        """Medium id (N,) at each point (N, 3): the side of the first surface hit along a
+        fixed probe direction tells which medium encloses the point."""
+        points = np.atleast_2d(np.asarray(points, float))
+        dirs = np.broadcast_to(_PROBE_DIR, points.shape)
+        _, tri = self.engine.intersect(points, dirs)
+        out = np.full(len(points), VACUUM, dtype=np.int64)
+        hit = tri != MISS
+        surf = self.triangle_surface[tri[hit]]
+        facing_back = self.triangle_normal[tri[hit]] @ _PROBE_DIR > 0
+        out[hit] = np.where(facing_back, self.surfaces.back_medium[surf],
+                            self.surfaces.front_medium[surf])
+        return out
+
+
+def _media_table(scene: m.Scene) -> MediaTable:
+    sa = np.array([md.sigma_a for md in scene.media], float).reshape(-1, 3)
+    ss = np.array([md.sigma_s for md in scene.media], float).reshape(-1, 3)
+    st = sa + ss
+    return MediaTable(
+        sigma_a=sa, sigma_s=ss, sigma_t=st,
+        g=np.array([md.g for md in scene.media], float),
+        grey=np.all(st == st[:, :1], axis=1) if len(st) else np.zeros(0, bool),
+        scatters=np.any(ss > 0, axis=1),
+        names=tuple(md.name for md in scene.media),
+    )
+
+
+def _containing_box_medium(scene: m.Scene, point: np.ndarray) -> int:
+    for i, md in enumerate(scene.media):
+        if md.box is not None and np.all(point > md.box.min) and np.all(point < md.box.max):
+            return i
+    return VACUUM
+
+
+def _light_table(scene: m.Scene) -> LightTable:
+    rows = []
+    for light in scene.lights:
+        power = np.asarray(
+            light.irradiance if isinstance(light, m.DirectionalLight) else light.power, float)
+        if isinstance(light, m.PointLight):
+            rows.append((LIGHT_POINT, light.position, (0, 0, 0), -1.0, 0.0, power,
+                         power / (4 * np.pi)))
+        elif isinstance(light, m.SpotLight):
+            cos_max = np.cos(np.radians(light.cone_angle))
+            d = np.asarray(light.direction, float)
+            rows.append((LIGHT_SPOT, light.position, d / np.linalg.norm(d), cos_max, 0.0, power,
+                         power / (2 * np.pi * (1 - cos_max))))
+        else:
+            d = np.asarray(light.direction, float)
+            area = np.pi * light.aperture_radius**2
+            rows.append((LIGHT_DIRECTIONAL, light.aperture_center, d / np.linalg.norm(d), 1.0,
+                         light.aperture_radius, power * area, power))
+    col = list(zip(*rows, strict=True))
+    return LightTable(
+        kind=np.array(col[0], int), position=np.array(col[1], float),
+        direction=np.array(col[2], float), cos_max=np.array(col[3], float),
+        aperture_radius=np.array(col[4], float), power=np.array(col[5], float),
+        intensity=np.array(col[6], float), medium=np.full(len(rows), VACUUM, int),
+    )
+
+
+_KIND = {m.NullMaterial: NULL, m.Diffuse: DIFFUSE, m.Mirror: MIRROR, m.Dielectric: DIELECTRIC}
+
+
+def prepare(scene: m.Scene) -> PreparedScene:
+    """Derive every render-time value from `scene` (see the module docstring)."""
+    media = _media_table(scene)
+    names = {name: i for i, name in enumerate(media.names)}
+    base_dir = Path(scene.base_dir)
+
+    tri_chunks, surface_rows = [], []
+    for i, shape in enumerate(scene.shapes):
+        tris = geometry.triangulate(shape, base_dir, source=scene.source, key=f"shape[{i}]")
+        centre = 0.5 * (tris.reshape(-1, 3).min(0) + tris.reshape(-1, 3).max(0))
+        outside = _containing_box_medium(scene, centre)
+        closed = not isinstance(shape.geometry, m.Quad)
+        if shape.interior is not None:
+            inside = names[shape.interior]
+        else:
+            inside = VACUUM if closed else outside
+        mat = shape.material
+        albedo = mat.albedo if isinstance(mat, m.Diffuse) else (0.0, 0.0, 0.0)
+        ior = mat.ior if isinstance(mat, m.Dielectric) else 1.0
+        surface_rows.append((_KIND[type(mat)], albedo, ior, outside, inside, f"shape[{i}]"))
+        tri_chunks.append(tris)
+    for i, md in enumerate(scene.media):
+        if md.box is not None:
+            tri_chunks.append(geometry.box_triangles(md.box.min, md.box.max))
+            surface_rows.append((NULL, (0.0, 0.0, 0.0), 1.0, VACUUM, i, f"medium[{i}].box"))
+
+    triangles = np.concatenate(tri_chunks) if tri_chunks else np.zeros((0, 3, 3))
+    tri_surface = np.concatenate(
+        [np.full(len(c), s) for s, c in enumerate(tri_chunks)]) if tri_chunks else np.zeros(0, int)
+    normals, area = geometry.triangle_normals(triangles)
+    keep = area > 0  # degenerate triangles cannot be hit and have no normal
+    triangles, normals, tri_surface = triangles[keep], normals[keep], tri_surface[keep]
+
+    col = list(zip(*surface_rows, strict=True)) if surface_rows else [[]] * 6
+    surfaces = SurfaceTable(
+        kind=np.array(col[0], int), albedo=np.array(col[1], float).reshape(-1, 3),
+        ior=np.array(col[2], float), front_medium=np.array(col[3], int),
+        back_medium=np.array(col[4], int), labels=tuple(col[5]),
+    )
+    camera = PinholeCamera.from_scene(scene.camera, scene.film)
+    lights = _light_table(scene)
+
+    points = [camera.position[None], lights.position]
+    if len(triangles):
+        points.append(triangles.reshape(-1, 3))
+    allpts = np.concatenate(points)
+    lo, hi = allpts.min(0), allpts.max(0)
+    extent = float(np.linalg.norm(hi - lo)) or 1.0
+    prepared = PreparedScene(
+        scene=scene, camera=camera, media=media, surfaces=surfaces, lights=lights,
+        triangles=triangles, triangle_normal=normals, triangle_surface=tri_surface,
+        bounds=(lo, hi), ray_epsilon=1e-5 * max(extent, float(np.abs(allpts).max())),
+        camera_medium=VACUUM, engine=RayEngine(triangles),
+    )
+    light_media = prepared.medium_at(lights.position)
+    lights = replace(lights, medium=light_media)
+    cam_medium = int(prepared.medium_at(camera.position[None])[0])
+    return replace(prepared, lights=lights, camera_medium=cam_medium)

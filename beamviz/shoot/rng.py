@@ -1,0 +1,13 @@
+"""Per-pass random streams: pass i draws from (base seed, i) whatever ran before it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Stream purposes, so the shooter and the camera jitter of one pass never share numbers.
+STREAM_SHOOT, STREAM_CAMERA = 0, 1
+
+
+def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:
+    """The generator for one purpose of one pass (PCG64 from a SeedSequence)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, pass_index, stream])))
