@@ -1,0 +1,75 @@
+// common/math.glsl -- small guarded math helpers shared by every pass.
+//
+// Inputs and outputs are float32. "Guarded" means each helper is defined for the inputs that
+// rounding produces from valid math (a slightly negative 1 - cos^2, a zero divisor) and says
+// what it returns there. With BEAMVIZ_DEBUG defined, a helper whose input is wrong by more
+// than rounding returns NaN instead of clamping, so the debug resolve paints the pixel
+// magenta (STYLE.md rule 11: debug assertions rather than silent clamps).
+//
+//   debug_nan()              -> a quiet NaN (for BEAMVIZ_DEBUG assertions)
+//   sqr(x)                   -> x * x                                    (float, vec3)
+//   saturate(x)              -> clamp(x, 0, 1)                           (float, vec3)
+//   safe_sqrt(x)             -> sqrt(max(x, 0)); x is >= 0 up to rounding (r^2 - d^2,
+//                               1 - cos^2). Debug: NaN if x < -SAFE_SQRT_DEBUG_TOL or x is NaN.
+//   safe_div(a, b)           -> a / b, or 0 when b == 0 ("pdf > 0 ? w / pdf : 0", as mitsuba
+//                               guards it)                               (float; vec3 / float)
+//   expm1_neg_over(x, L)     -> (1 - exp(-x L)) / x = integral of exp(-x t) dt over t in [0, L]
+//                               (float or vec3 x). x: a rate [1/length] (sigma_t, or kappa of
+//                               theory.md 2.7), any sign; L: a finite length >= 0. Result in
+//                               [length]; tends to L as x -> 0 (exactly L at x = 0).
+
+#include "common/constants.glsl"
+
+float debug_nan() {
+    return uintBitsToFloat(0x7fc00000u);
+}
+
+float sqr(float x) {
+    return x * x;
+}
+
+vec3 sqr(vec3 x) {
+    return x * x;
+}
+
+float saturate(float x) {
+    return clamp(x, 0.0, 1.0);
+}
+
+vec3 saturate(vec3 x) {
+    return clamp(x, vec3(0.0), vec3(1.0));
+}
+
+float safe_sqrt(float x) {
+#ifdef BEAMVIZ_DEBUG
+    // Written so that NaN fails the test too.
+    if (!(x >= -SAFE_SQRT_DEBUG_TOL)) {
+        return debug_nan();
+    }
+#endif
+    return sqrt(max(x, 0.0));
+}
+
+float safe_div(float a, float b) {
+    return b != 0.0 ? a / b : 0.0;
+}
+
+vec3 safe_div(vec3 a, float b) {
+    return b != 0.0 ? a / b : vec3(0.0);
+}
+
+float expm1_neg_over(float x, float L) {
+    float y = x * L;
+    // 1 - exp(-y) cancels as y -> 0 (theory.md 6, "sigma_t -> 0"): float32 keeps about
+    // 6e-8 / y of it, 6e-4 relative at y = 1e-4. Below EXPM1_SERIES_MAX use the Taylor series
+    // L (1 - y/2 + y^2/6 - y^3/24 + y^4/120); its first two terms are the theory.md form,
+    // the rest let the switch sit at y = 0.1 with truncation error y^5/720 < 1.4e-8.
+    if (abs(y) < EXPM1_SERIES_MAX) {
+        return L * (1.0 - y * (0.5 - y * (1.0 / 6.0 - y * (1.0 / 24.0 - y * (1.0 / 120.0)))));
+    }
+    return (1.0 - exp(-y)) / x;
+}
+
+vec3 expm1_neg_over(vec3 x, float L) {
+    return vec3(expm1_neg_over(x.r, L), expm1_neg_over(x.g, L), expm1_neg_over(x.b, L));
+}
