@@ -40,7 +40,6 @@ paths, which is harmless for a library the size of ``shaders/common``.
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import numbers
 import re
@@ -51,6 +50,8 @@ from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
+
+from beamviz.resources import data_folder
 
 if TYPE_CHECKING:
     import moderngl
@@ -110,29 +111,8 @@ _INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
 
 
 def shader_root() -> Path:
-    """Find the folder that holds the shader library.
-
-    Returns
-    -------
-    Path
-        ``<checkout>/shaders`` when running from a repository checkout, else the copy
-        packaged inside the wheel at ``beamviz/_shaders``.
-
-    Raises
-    ------
-    FileNotFoundError
-        When neither exists (or the package is zipped, which the loader does not support).
-    """
-    checkout = Path(__file__).resolve().parents[2] / "shaders"
-    if (checkout / "common").is_dir():
-        return checkout
-    packaged = importlib.resources.files("beamviz") / "_shaders"
-    if isinstance(packaged, Path) and packaged.is_dir():
-        return packaged
-    raise FileNotFoundError(
-        f"no shader library: neither {checkout} (checkout) nor beamviz/_shaders (installed "
-        "package) exists; reinstall beamviz or run from a repository checkout"
-    )
+    """The folder that holds the shader library (see `beamviz.resources`)."""
+    return data_folder("shaders")
 
 
 def format_define(name: str, value: DefineValue) -> str:

@@ -388,8 +388,9 @@ def _check_cross_references(scene: m.Scene) -> None:
     names: dict[str, int] = {}
     for i, medium in enumerate(scene.media):
         if medium.name in names:
+            first = names[medium.name]
             raise SceneError(src, f"medium[{i}].name",
-                             f"duplicate medium name {medium.name!r} (also medium[{names[medium.name]}])")
+                             f"duplicate medium name {medium.name!r} (also medium[{first}])")
         names[medium.name] = i
     bounded_by_shape = set()
     for i, shape in enumerate(scene.shapes):

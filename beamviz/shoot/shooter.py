@@ -91,7 +91,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     emission = sample_emission(prepared.lights, rng, n_paths)
     ledger = EnergyLedger(emitted=emission.power.sum(axis=0))
     paths = _Paths(emission.origin, emission.direction, emission.power, emission.medium)
-    mtab, stab = prepared.media, prepared.surfaces
+    mtab = prepared.media
     sigma_t = np.concatenate([mtab.sigma_t, np.zeros((1, 3))])  # row -1: vacuum
     sigma_s = np.concatenate([mtab.sigma_s, np.zeros((1, 3))])
     grey = np.concatenate([mtab.grey, [True]])
