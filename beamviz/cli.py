@@ -11,34 +11,57 @@ from pathlib import Path
 
 from beamviz.errors import BeamvizInputError
 from beamviz.scene import model as m
+from beamviz.scene.load import MAX_FILM_SIZE
 
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
+MAX_PIXELS = MAX_FILM_SIZE
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
+    value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be ≥ 1, got {value}")
     return value
 
 
+def _pixels(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_PIXELS:
+        raise argparse.ArgumentTypeError(f"must be ≤ {MAX_PIXELS} pixels, got {value}")
+    return value
+
+
 def _nonneg_int(text: str) -> int:
-    value = int(text)
+    value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be ≥ 0, got {value}")
     return value
 
 
 def _positive_float(text: str) -> float:
-    value = float(text)
+    value = _number(text)
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
 
 def _alpha(text: str) -> float:
-    value = float(text)
+    value = _number(text)
     if not 0.0 < value <= 1.0:
         raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
     return value
@@ -57,13 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("scene", type=Path, help="scene file (TOML)")
     render.add_argument("-o", "--output", type=Path, required=True, help="linear EXR output")
     render.add_argument("--png", type=Path, help="also write a tonemapped PNG")
-    render.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
+    render.add_argument("--exposure", type=_number, default=0.0, help="PNG exposure in stops")
     render.add_argument("--passes", type=_positive_int)
     render.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
                         help="stop after the pass that crosses this many seconds")
     render.add_argument("--beams-per-pass", type=_positive_int, help="light paths per pass")
-    render.add_argument("--width", type=_positive_int)
-    render.add_argument("--height", type=_positive_int)
+    render.add_argument("--width", type=_pixels)
+    render.add_argument("--height", type=_pixels)
     render.add_argument("--radius", type=_positive_float, help="initial beam radius, m")
     render.add_argument("--alpha", type=_alpha, help="radius reduction α in (0, 1]")
     render.add_argument("--seed", type=_nonneg_int)
@@ -93,7 +116,7 @@ def _apply_overrides(scene: m.Scene, args: argparse.Namespace) -> m.Scene:
 
 
 def _check_output(path: Path, flag: str) -> None:
-    if not path.parent.exists():
+    if not path.parent.is_dir():
         raise BeamvizInputError(f"{flag} {path}: folder {path.parent} does not exist")
     if path.is_dir():
         raise BeamvizInputError(f"{flag} {path}: is a folder, expected a file name")
@@ -179,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
         return _info(args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as err:  # an output that cannot be written (permissions, disk full)
+        print(f"beamviz: error: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
         return EXIT_INPUT
 
 

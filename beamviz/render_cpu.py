@@ -7,6 +7,8 @@ it crosses. This is the ground truth the GPU backend is compared with.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from beamviz.beams import BeamBatch
@@ -16,12 +18,32 @@ from beamviz.scene.prepare import PreparedScene
 from beamviz.tracing import Walk, walk
 
 
-def camera_walk(prepared: PreparedScene, directions: np.ndarray) -> Walk:
-    """The camera rays' media and first visible surfaces."""
+@dataclass(frozen=True)
+class CameraFrame:
+    """One pass's camera rays, traced on the CPU.
+
+    directions : (H*W, 3) unit pixel ray directions (row-major from the top-left).
+    walk : media crossed and the first visible surface of each ray.
+    surface : (H*W, 3) direct light leaving the visible surfaces, attenuated to the eye.
+    """
+
+    directions: np.ndarray
+    walk: Walk
+    surface: np.ndarray
+
+
+def trace_camera(prepared: PreparedScene, jitter: tuple[float, float]) -> CameraFrame:
+    """Trace the pixel rays of a pass: media, first surfaces, direct surface light."""
     cam = prepared.camera
+    directions = cam.pixel_directions(jitter)
     origins = np.broadcast_to(cam.position, directions.shape)
-    start = np.full(len(directions), prepared.camera_medium)
-    return walk(prepared, origins, directions, start)
+    w = walk(prepared, origins, directions, np.full(len(directions), prepared.camera_medium))
+    hit = np.isfinite(w.end_t)
+    end = np.where(hit, w.end_t, 0.0)
+    points = cam.position + directions * end[:, None]
+    surface = direct_radiance(prepared, points, w.end_triangle, directions)
+    surface *= np.exp(-w.optical_depth(prepared.media.sigma_t, end))
+    return CameraFrame(directions, w, surface)
 
 
 class CpuBackend:
@@ -37,16 +59,10 @@ class CpuBackend:
         """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light."""
         p = self.prepared
         cam = p.camera
-        directions = cam.pixel_directions(jitter)
-        w = camera_walk(p, directions)
-        radiance = medium_radiance(cam.position, directions, w, beams, p.media, radius,
-                                   p.settings.kernel)
-        hit = np.isfinite(w.end_t)
-        end = np.where(hit, w.end_t, 0.0)
-        points = cam.position + directions * end[:, None]
-        surface = direct_radiance(p, points, w.end_triangle, directions)
-        surface *= np.exp(-w.optical_depth(p.media.sigma_t, end))
-        return (radiance + surface).reshape(cam.height, cam.width, 3)
+        frame = trace_camera(p, jitter)
+        radiance = medium_radiance(cam.position, frame.directions, frame.walk, beams, p.media,
+                                   radius, p.settings.kernel)
+        return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
 
     def close(self) -> None:
         """Nothing to release (the interface matches the GPU backend)."""

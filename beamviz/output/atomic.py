@@ -21,5 +21,5 @@ def write_atomically(path: str | os.PathLike, write: Callable[[str], None]) -> N
         write(str(temp))
         os.replace(temp, path)
     finally:
-        with contextlib.suppress(FileNotFoundError):
+        with contextlib.suppress(OSError):  # never mask the write's own error
             temp.unlink()

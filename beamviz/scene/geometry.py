@@ -106,3 +106,10 @@ def triangle_normals(tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     normals = np.zeros_like(ng)
     normals[keep] = ng[keep] / length[keep, None]
     return normals, 0.5 * length
+
+
+def is_closed(tris: np.ndarray) -> bool:
+    """Whether triangles (T, 3, 3) form a watertight surface (every edge shared twice)."""
+    faces = np.arange(3 * len(tris)).reshape(-1, 3)
+    return bool(trimesh.Trimesh(vertices=tris.reshape(-1, 3), faces=faces, process=True)
+                .is_watertight)

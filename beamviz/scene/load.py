@@ -7,6 +7,7 @@ to change. Nothing is derived here; see `prepare`.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import tomllib
@@ -18,6 +19,7 @@ from beamviz.errors import SceneError
 from beamviz.scene import model as m
 
 MESH_SUFFIXES = (".obj", ".ply")
+MAX_FILM_SIZE = 16384  # pixels per side
 
 
 class _Table:
@@ -44,6 +46,10 @@ class _Table:
         self.used.add(name)
         if name not in self.data:
             if default is ...:
+                unread = [k for k in self.data if isinstance(k, str) and k not in self.used]
+                near = difflib.get_close_matches(name, unread, n=1)
+                if near:
+                    raise self.error(near[0], f"unknown key (did you mean {name!r}?)")
                 raise self.error(name, "is required")
             return default
         return self.data[name]
@@ -150,8 +156,8 @@ def _nonzero(t: _Table, name: str, vec: tuple[float, ...]) -> tuple[float, ...]:
 def _film(t: _Table) -> m.Film:
     film = m.Film(width=t.integer("width", 256, low=1), height=t.integer("height", 256, low=1))
     for name, value in (("width", film.width), ("height", film.height)):
-        if value > 16384:
-            raise t.error(name, f"must be ≤ 16384 pixels, got {value}")
+        if value > MAX_FILM_SIZE:
+            raise t.error(name, f"must be ≤ {MAX_FILM_SIZE} pixels, got {value}")
     return film
 
 
@@ -351,9 +357,12 @@ def scene_from_dict(data: Mapping[str, Any], *, source: str = "<dict>",
     """Build a `Scene` from a plain dict laid out like the TOML file (strictly checked)."""
     top = _Table(data, "", source)
     base = Path(base_dir)
-    film = _film(top.table("film", {}))
-    camera = _camera(top.table("camera", {}))
-    render = _render(top.table("render", {}))
+    sections_read = []
+    for name, build_section in (("film", _film), ("camera", _camera), ("render", _render)):
+        table = top.table(name, {})
+        sections_read.append(build_section(table))
+        table.finish()
+    film, camera, render = sections_read
     sections: dict[str, list] = {}
     for name, build in (
         ("light", lambda t: _typed(t, LIGHT_TYPES)),
@@ -365,8 +374,7 @@ def scene_from_dict(data: Mapping[str, Any], *, source: str = "<dict>",
             items.append(build(t))
             t.finish()
         sections[name] = items
-    for t in (top,):
-        t.finish()
+    top.finish()
     scene = m.Scene(
         film=film,
         camera=camera,

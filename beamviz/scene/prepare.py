@@ -201,7 +201,12 @@ def prepare(scene: m.Scene) -> PreparedScene:
         tris = geometry.triangulate(shape, base_dir, source=scene.source, key=f"shape[{i}]")
         centre = 0.5 * (tris.reshape(-1, 3).min(0) + tris.reshape(-1, 3).max(0))
         outside = _containing_box_medium(scene, centre)
-        closed = not isinstance(shape.geometry, m.Quad)
+        # Sphere and box solids are closed; a mesh is closed only if watertight. An open
+        # surface has the same medium on both sides.
+        if isinstance(shape.geometry, m.MeshShape):
+            closed = geometry.is_closed(tris)
+        else:
+            closed = not isinstance(shape.geometry, m.Quad)
         if shape.interior is not None:
             inside = names[shape.interior]
         else:

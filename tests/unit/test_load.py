@@ -22,6 +22,7 @@ from beamviz.scene.prepare import VACUUM, prepare
 
 REPO = Path(__file__).resolve().parents[2]
 SPOTLIGHT_FOG = REPO / "scenes" / "spotlight_fog.toml"
+SCENE_FORMAT_DOC = REPO / "docs" / "scene-format.md"
 
 # A valid scene: one point light, one fog box, a floor quad and a sphere.
 BASE: dict[str, Any] = {
@@ -122,6 +123,41 @@ def test_bundled_spotlight_fog_loads() -> None:
     (fog,) = scene.media
     assert fog.name == "fog" and fog.g == 0.3 and fog.sigma_s == (0.25, 0.25, 0.25)
     assert [type(s.geometry) for s in scene.shapes] == [m.Quad, m.Sphere]
+
+
+def test_documented_example_loads_and_prepares(tmp_path: Path) -> None:
+    doc = SCENE_FORMAT_DOC.read_text(encoding="utf-8")
+    example = doc.split("## Complete example", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
+    scene = load_scene(write(tmp_path / "example.toml", example))
+    assert scene.film == m.Film(320, 240)
+    assert scene.render.kernel == "epanechnikov" and scene.render.beams_per_pass == 20000
+    assert [light.type for light in scene.lights] == ["spot", "point", "directional"]
+    assert scene.lights[1].power == (4.0, 4.0, 4.0)
+    assert [md.name for md in scene.media] == ["fog", "smoke"]
+    assert scene.media[1].box is None and scene.media[1].sigma_a == (0.1, 0.1, 0.1)
+    assert [s.geometry.type for s in scene.shapes] == ["quad", "quad", "sphere", "box"]
+    assert scene.shapes[2].interior == "smoke"
+    assert scene.shapes[3].material == m.Diffuse()
+    prepared = prepare(scene)
+    # Smoke inside the glass ball, fog around it and at the point light, vacuum in the
+    # pedestal and outside the room.
+    ids = prepared.medium_at(np.array([[0.4, 0.45, 0.3], [0.4, 1.2, 0.3], [1.2, 1.8, 1.0],
+                                       [-0.9, 0.25, -0.3], [0.0, 1.0, 3.0]]))
+    assert list(ids) == [1, 0, 0, VACUUM, VACUUM]
+    assert list(prepared.lights.medium) == [0, 0, 0]
+    np.testing.assert_allclose(prepared.lights.intensity[0],
+                               np.array([60.0, 57.0, 50.0]) / (2 * np.pi * (1 - np.cos(
+                                   np.radians(20.0)))))
+    np.testing.assert_allclose(prepared.lights.power[2], np.array([1.5, 1.5, 1.7]) * np.pi * 0.09)
+
+
+def test_spot_intensity_factor_against_blender_at_20_degrees() -> None:
+    # The number quoted in docs/scene-format.md: I_beamviz / I_Blender = 2 / (1 - cos θ).
+    theta = np.radians(20.0)
+    factor = (1 / (2 * np.pi * (1 - np.cos(theta)))) / (1 / (4 * np.pi))
+    assert factor == pytest.approx(2 / (1 - np.cos(theta)))
+    assert round(factor, 1) == 33.2
+    assert "**33.2**" in SCENE_FORMAT_DOC.read_text(encoding="utf-8")
 
 
 def test_single_number_colour_is_grey() -> None:
@@ -237,8 +273,6 @@ def test_unknown_key_in_shape_and_light() -> None:
     check(dict_error(base(**{"light.0.colour": 1.0})), "light[0].colour", "unknown key")
 
 
-@pytest.mark.xfail(strict=True, reason="load.py bug: the [film], [camera] and [render] tables "
-                   "are never finish()ed, so their unknown keys are silently ignored")
 @pytest.mark.parametrize(("section", "typo"), [("render", "pases"), ("film", "widht"),
                                                ("camera", "look_to")])
 def test_unknown_key_in_settings_sections(section: str, typo: str) -> None:
@@ -246,9 +280,6 @@ def test_unknown_key_in_settings_sections(section: str, typo: str) -> None:
     check(err, f"{section}.{typo}", "unknown key")
 
 
-@pytest.mark.xfail(strict=True, reason="load.py: a required key that is missing is reported "
-                   "before the misspelt key next to it, so sigma_ss alone reads as "
-                   "'medium[0].sigma_s: is required' without naming sigma_ss")
 def test_misspelt_required_key_names_the_misspelling() -> None:
     data = base()
     data["medium"][0]["sigma_ss"] = data["medium"][0].pop("sigma_s")

@@ -1,0 +1,46 @@
+"""GPU data layouts, with Python as their single source of truth (STYLE.md rule 4).
+
+`BEAM_INSTANCE_DTYPE` is the per-instance vertex format of passes/beams.glsl; its field order
+is the attribute location order. Every eye-relative quantity is formed in float64 on the CPU
+and only then rounded to float32, so precision holds far from the origin (theory.md §6).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from beamviz.beams import BeamBatch
+from beamviz.scene.prepare import MediaTable
+
+BEAM_INSTANCE_DTYPE = np.dtype([
+    ("start", np.float32, 3),    # location 0: beam start - eye, m
+    ("dir", np.float32, 3),      # location 1: unit direction
+    ("length", np.float32),      # location 2: m
+    ("m", np.float32, 3),        # location 3: ω_b × (start - eye), m (|m| = eye-line distance)
+    ("b", np.float32),           # location 4: (start - eye)·ω_b, m
+    ("flux", np.float32, 3),     # location 5: Φ σs, W/m
+    ("sigma_t", np.float32, 3),  # location 6: 1/m
+    ("g", np.float32),           # location 7: HG asymmetry
+])
+
+# moderngl buffer format and attribute names, in location order, per instance.
+BEAM_INSTANCE_FORMAT = "3f 3f 1f 3f 1f 3f 3f 1f /i"
+BEAM_INSTANCE_ATTRIBUTES = ("in_start", "in_dir", "in_length", "in_m", "in_b", "in_flux",
+                            "in_sigma_t", "in_g")
+
+
+def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
+    """Beam instances (B,) of BEAM_INSTANCE_DTYPE for a camera at `eye` (float64)."""
+    out = np.zeros(len(beams), BEAM_INSTANCE_DTYPE)
+    w0 = beams["origin"] - eye
+    direction = beams["direction"]
+    medium = beams["medium"]
+    out["start"] = w0
+    out["dir"] = direction
+    out["length"] = beams["length"]
+    out["m"] = np.cross(direction, w0)
+    out["b"] = np.einsum("bc,bc->b", w0, direction)
+    out["flux"] = beams["power"] * media.sigma_s[medium]
+    out["sigma_t"] = media.sigma_t[medium]
+    out["g"] = media.g[medium]
+    return out

@@ -1,0 +1,84 @@
+"""The beam splat pass: instanced billboards with the Beam×Beam 1D kernel (passes/beams.glsl),
+additively blended into the pass target."""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from beamviz.camera import PinholeCamera
+from beamviz.gpu.layouts import BEAM_INSTANCE_ATTRIBUTES, BEAM_INSTANCE_DTYPE, BEAM_INSTANCE_FORMAT
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.gpu.targets import CameraTextures, PassTarget, mat4_bytes
+from beamviz.progressive import RADIUS_MIN
+
+SURFACE_UNIT, DEPTH_UNIT = 0, 1
+INITIAL_CAPACITY = 4096  # beams; the instance buffer doubles when a pass needs more
+
+
+class BeamSplatPass:
+    """Owns the beam program, the reusable instance buffer and its vertex array."""
+
+    def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str) -> None:
+        self.ctx = ctx
+        defines = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        defines["RADIUS_MIN"] = RADIUS_MIN
+        self.program = shaders.program(ctx, "passes/beams.glsl", defines)
+        self.capacity = 0
+        self.buffer: moderngl.Buffer | None = None
+        self.vao: moderngl.VertexArray | None = None
+        self.count = 0
+        self.reallocations = 0
+
+    def upload(self, instances: np.ndarray) -> None:
+        """Write this pass's beams, growing (by doubling) only when they do not fit."""
+        assert instances.dtype == BEAM_INSTANCE_DTYPE
+        self.count = len(instances)
+        if self.count > self.capacity or self.buffer is None:
+            self.capacity = max(INITIAL_CAPACITY, self.capacity)
+            while self.capacity < self.count:
+                self.capacity *= 2
+            self._release_buffers()
+            self.buffer = self.ctx.buffer(reserve=self.capacity * BEAM_INSTANCE_DTYPE.itemsize)
+            self.vao = self.ctx.vertex_array(
+                self.program, [(self.buffer, BEAM_INSTANCE_FORMAT, *BEAM_INSTANCE_ATTRIBUTES)])
+            self.reallocations += 1
+        if self.count:
+            self.buffer.write(instances.tobytes())
+
+    def execute(self, target: PassTarget, camera_textures: CameraTextures,
+                camera: PinholeCamera, radius: float, jitter: tuple[float, float],
+                near: float, far: float) -> None:
+        if self.count == 0:
+            return
+        p = self.program
+        p["u_camera_to_clip"].write(mat4_bytes(
+            camera.world_to_clip_camera_relative(near, far, jitter)))
+        p["u_radius"].value = radius
+        p["u_forward"].value = tuple(camera.forward)
+        p["u_pixel_angle"].value = 2.0 * camera.tan_half_fov / camera.height
+        p["u_right_scaled"].value = tuple(camera.right * camera.tan_half_fov * camera.aspect)
+        p["u_up_scaled"].value = tuple(camera.up * camera.tan_half_fov)
+        p["u_jitter"].value = jitter
+        p["u_size"].value = (float(camera.width), float(camera.height))
+        p["u_layers"].value = camera_textures.layers
+        p["u_surface_distance"].value = SURFACE_UNIT
+        p["u_camera_depth"].value = DEPTH_UNIT
+        camera_textures.bind(SURFACE_UNIT, DEPTH_UNIT)
+        target.fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
+        self.ctx.blend_equation = moderngl.FUNC_ADD
+        self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)
+        self.ctx.disable(moderngl.BLEND)
+
+    def _release_buffers(self) -> None:
+        if self.vao is not None:
+            self.vao.release()
+        if self.buffer is not None:
+            self.buffer.release()
+        self.vao = self.buffer = None
+
+    def release(self) -> None:
+        self._release_buffers()

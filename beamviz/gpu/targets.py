@@ -1,0 +1,90 @@
+"""Render targets and per-pass camera textures.
+
+`PassTarget` is the RGBA32F image one pass is splatted into (cleared every pass; the float64
+running sum lives on the CPU, so thousands of passes lose no low bits). `CameraTextures`
+holds what the beam fragments need from the camera rays: the distance to the first visible
+surface and the optical depth at each medium boundary along the ray.
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from beamviz.tracing import FAR, Walk
+
+
+def mat4_bytes(matrix: np.ndarray) -> bytes:
+    """The one place a matrix is transposed: numpy's row-major (column-vector convention)
+    4×4 becomes GLSL's column-major float32 bytes."""
+    return np.ascontiguousarray(np.asarray(matrix, np.float64).T, np.float32).tobytes()
+
+
+def to_gl_rows(image: np.ndarray) -> np.ndarray:
+    """Image rows top-first (beamviz convention) <-> GL texture rows bottom-first."""
+    return np.ascontiguousarray(image[::-1])
+
+
+class PassTarget:
+    """An RGBA32F colour target of the film size."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
+        self.ctx = ctx
+        self.size = (width, height)
+        self.texture = ctx.texture((width, height), 4, dtype="f4")
+        self.fbo = ctx.framebuffer(color_attachments=[self.texture])
+
+    def clear(self) -> None:
+        self.fbo.use()
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+    def read(self) -> np.ndarray:
+        """(H, W, 4) float32, row 0 at the top of the picture."""
+        width, height = self.size
+        data = np.frombuffer(self.fbo.read(components=4, dtype="f4"), np.float32)
+        return to_gl_rows(data.reshape(height, width, 4))
+
+    def release(self) -> None:
+        self.ctx.detect_framebuffer(0).use()  # never release the bound framebuffer
+        self.fbo.release()
+        self.texture.release()
+
+
+class CameraTextures:
+    """Surface distance (R32F) and optical-depth layers (RGBA32F array) of the pixel rays."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
+        self.ctx = ctx
+        self.size = (width, height)
+        self.surface_distance = ctx.texture((width, height), 1, dtype="f4")
+        self.surface_distance.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.depth_layers: moderngl.TextureArray | None = None
+        self.layers = 0
+
+    def upload(self, walk: Walk, sigma_t: np.ndarray) -> None:
+        width, height = self.size
+        distance = np.minimum(walk.end_t, FAR).reshape(height, width).astype(np.float32)
+        self.surface_distance.write(to_gl_rows(distance).tobytes())
+        # Only as many boundary layers as some pixel of this pass actually uses.
+        used = np.flatnonzero(np.any(np.diff(walk.boundary_t, axis=1) > 0, axis=0))
+        layers = int(used.max()) + 2 if len(used) else 1
+        tau = walk.cumulative_depth(sigma_t)[:, :layers]
+        packed = np.concatenate([walk.boundary_t[:, :layers, None], tau], axis=2)
+        packed = packed.reshape(height, width, layers, 4).transpose(2, 0, 1, 3)[:, ::-1]
+        if self.depth_layers is None or self.layers != layers:
+            if self.depth_layers is not None:
+                self.depth_layers.release()
+            self.depth_layers = self.ctx.texture_array((width, height, layers), 4, dtype="f4")
+            self.depth_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.layers = layers
+        self.depth_layers.write(np.ascontiguousarray(packed, np.float32).tobytes())
+
+    def bind(self, surface_unit: int, depth_unit: int) -> None:
+        self.surface_distance.use(surface_unit)
+        assert self.depth_layers is not None, "upload() before bind()"
+        self.depth_layers.use(depth_unit)
+
+    def release(self) -> None:
+        self.surface_distance.release()
+        if self.depth_layers is not None:
+            self.depth_layers.release()

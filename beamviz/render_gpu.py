@@ -1,0 +1,73 @@
+"""The GPU backend: the CPU traces the pass's camera rays, the GPU rasterizes its beams.
+
+Per pass: the camera rays' first surfaces, direct surface light and per-pixel optical depth
+are traced on the CPU (the course's hybrid "CPU camera tracing" stage); the beams are
+packed eye-relative and uploaded into a reused instance buffer; the splat pass draws them
+into an RGBA32F target; the target is read back and added to the float64 running sum.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import moderngl
+import numpy as np
+
+from beamviz.beams import BeamBatch
+from beamviz.gpu.context import create_headless
+from beamviz.gpu.layouts import pack_beams
+from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.gpu.targets import CameraTextures, PassTarget
+from beamviz.render_cpu import trace_camera
+from beamviz.scene.prepare import PreparedScene
+
+
+class GpuBackend:
+    """Evaluates pass images with OpenGL (see the module docstring)."""
+
+    name = "gpu"
+
+    def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None) -> None:
+        self.prepared = prepared
+        self.owns_context = ctx is None
+        self.ctx = create_headless() if ctx is None else ctx
+        cam = prepared.camera
+        self.shaders = ShaderLibrary()
+        self.target = PassTarget(self.ctx, cam.width, cam.height)
+        self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
+        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=prepared.settings.kernel)
+        extent = max(prepared.extent, 1e-6)
+        self.near, self.far = 1e-4 * extent, 1e4 * extent
+        self.stage_seconds: dict[str, float] = defaultdict(float)
+
+    def render_pass(self, beams: BeamBatch, radius: float,
+                    jitter: tuple[float, float]) -> np.ndarray:
+        p = self.prepared
+        cam = p.camera
+        clock = time.perf_counter
+        t0 = clock()
+        frame = trace_camera(p, jitter)
+        t1 = clock()
+        self.camera_textures.upload(frame.walk, p.media.sigma_t)
+        self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
+        t2 = clock()
+        self.target.clear()
+        self.beam_pass.execute(self.target, self.camera_textures, cam, radius, jitter,
+                               self.near, self.far)
+        self.ctx.finish()
+        t3 = clock()
+        medium = self.target.read()[..., :3].astype(np.float64)
+        t4 = clock()
+        for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
+                               ("readback", t4 - t3)):
+            self.stage_seconds[stage] += seconds
+        return medium + frame.surface.reshape(cam.height, cam.width, 3)
+
+    def close(self) -> None:
+        self.beam_pass.release()
+        self.camera_textures.release()
+        self.target.release()
+        if self.owns_context:
+            self.ctx.release()

@@ -1,0 +1,173 @@
+// passes/beams.glsl -- photon beams as camera-facing axial billboards, Beam x Beam 1D kernel.
+//
+// One instance per beam, four vertices (a triangle strip). Positions are relative to the eye
+// (theory.md 4.4: camera-relative float64 on the CPU, then float32), so the eye is the origin.
+// The billboard is only a coverage proxy (theory.md 4.3): it contains the beam axis, faces
+// the eye, has the conservative half-width w = r D / sqrt(D^2 - r^2) (D = eye-to-line
+// distance) and its ends are pushed out by |z| w^2 / D^2, so every pixel whose ray passes
+// within r of the beam segment gets a fragment. Each fragment then rebuilds its pixel ray and
+// evaluates the exact estimator (theory.md 2.9):
+//   K_r(u) sigma_s f(w_b, -w_c) Phi Tr_c(t_b) Tr_b(v_b) / sin(theta)
+// for u < r, 0 < t_b < s (the first visible surface), 0 < v_b < length.
+//
+// Inputs (per instance; see beamviz/gpu/layouts.py BEAM_INSTANCE_DTYPE):
+//   in_start   beam start minus eye [m]           in_dir     unit direction
+//   in_length  [m]                                in_m       w_b x (start - eye), float64-made
+//   in_b       dot(start - eye, w_b), float64-made
+//   in_flux    Phi * sigma_s [W/m]                in_sigma_t [1/m]     in_g  HG asymmetry
+// Defines: KERNEL_EPANECHNIKOV (else box).
+
+#include "common/constants.glsl"
+#include "common/math.glsl"
+#include "common/phase.glsl"
+#include "common/transmittance.glsl"
+
+// Guard band around the billboard, in pixels (theory.md 4.3): the rasterizer snaps vertices
+// to a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
+// snapped quad. Coverage is decided again per fragment, so over-covering only costs fill.
+#define GUARD_PIXELS 1.0
+// Eye closer to the beam axis than this many radii: no billboard covers the beam, so the
+// instance becomes a full-screen quad (theory.md 4.3 fallback).
+#define EYE_INSIDE_FACTOR 1.01
+
+#if defined VERTEX_SHADER
+
+layout(location = 0) in vec3 in_start;
+layout(location = 1) in vec3 in_dir;
+layout(location = 2) in float in_length;
+layout(location = 3) in vec3 in_m;
+layout(location = 4) in float in_b;
+layout(location = 5) in vec3 in_flux;
+layout(location = 6) in vec3 in_sigma_t;
+layout(location = 7) in float in_g;
+
+uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
+uniform float u_radius;
+uniform vec3 u_forward;         // view direction
+uniform float u_pixel_angle;    // pixel footprint per metre of depth: 2 tan(fov/2) / height
+
+flat out vec3 v_dir;
+flat out float v_length;
+flat out vec3 v_m;
+flat out float v_start_axial;
+flat out vec3 v_w0;
+flat out vec3 v_flux;
+flat out vec3 v_sigma_t;
+flat out float v_g;
+
+void main() {
+    v_dir = in_dir;
+    v_length = in_length;
+    v_m = in_m;
+    v_start_axial = in_b;
+    v_w0 = in_start;
+    v_flux = in_flux;
+    v_sigma_t = in_sigma_t;
+    v_g = in_g;
+
+    int corner = gl_VertexID & 3;
+    float side = (corner & 1) == 0 ? -1.0 : 1.0;
+    float dist_to_line = length(in_m);  // |w_b x (start - eye)| = D
+    if (dist_to_line <= u_radius * EYE_INSIDE_FACTOR) {
+        gl_Position = vec4(side, (corner & 2) == 0 ? -1.0 : 1.0, 0.0, 1.0);
+        return;
+    }
+    vec3 foot = in_start - in_b * in_dir;  // closest point of the line to the eye
+    vec3 lateral = in_m / dist_to_line;    // in the billboard plane, perpendicular to the axis
+    float d2 = dist_to_line * dist_to_line;
+    float half_width = u_radius * dist_to_line / sqrt(d2 - u_radius * u_radius);
+    float grow = 1.0 + half_width * half_width / d2;
+    float z0 = in_b;                       // beam ends measured along the axis from the foot
+    float z1 = in_b + in_length;
+    float z = (corner & 2) == 0 ? min(z0, z0 * grow) : max(z1, z1 * grow);
+    vec3 axis_point = foot + z * in_dir;
+    float guard = GUARD_PIXELS * u_pixel_angle * max(dot(axis_point, u_forward), 0.0);
+    z += (corner & 2) == 0 ? -guard : guard;
+    vec3 p = foot + z * in_dir + side * (half_width + guard) * lateral;
+    vec4 clip = u_camera_to_clip * vec4(p, 1.0);
+    // z = 0 keeps every vertex inside the depth range, so the only clipping is against the
+    // eye plane (w > 0): beams through the near plane and behind the eye stay correct.
+    gl_Position = vec4(clip.xy, 0.0, clip.w);
+}
+
+#elif defined FRAGMENT_SHADER
+
+uniform vec3 u_forward;         // camera basis, eye-relative
+uniform vec3 u_right_scaled;    // right * tan(fov/2) * aspect
+uniform vec3 u_up_scaled;       // up * tan(fov/2)
+uniform vec2 u_jitter;          // sub-pixel offset in pixels (x right, y down the image)
+uniform vec2 u_size;            // image size in pixels
+uniform float u_radius;
+uniform int u_layers;           // boundaries stored per pixel in u_camera_depth
+uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
+uniform sampler2DArray u_camera_depth;  // layer k: (t_k, optical depth rgb at t_k)
+
+flat in vec3 v_dir;
+flat in float v_length;
+flat in vec3 v_m;
+flat in float v_start_axial;
+flat in vec3 v_w0;
+flat in vec3 v_flux;
+flat in vec3 v_sigma_t;
+flat in float v_g;
+
+out vec4 out_radiance;
+
+// Optical depth along the pixel ray at distance t: linear between stored boundaries (exact
+// for piecewise-homogeneous media, theory.md 5.2's "interpolate tau, never Tr").
+vec3 camera_optical_depth(ivec2 texel, float t) {
+    vec4 prev = texelFetch(u_camera_depth, ivec3(texel, 0), 0);
+    for (int k = 1; k < u_layers; ++k) {
+        vec4 next = texelFetch(u_camera_depth, ivec3(texel, k), 0);
+        if (t <= next.x) {
+            float span = next.x - prev.x;
+            float f = span > 0.0 ? (t - prev.x) / span : 0.0;
+            return mix(prev.yzw, next.yzw, f);
+        }
+        prev = next;
+    }
+    return prev.yzw;
+}
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    // The same pixel ray as the CPU reference (beamviz/camera.py pixel_directions).
+    float row_from_top = u_size.y - gl_FragCoord.y;
+    float x = 2.0 * (gl_FragCoord.x + u_jitter.x) / u_size.x - 1.0;
+    float y = 1.0 - 2.0 * (row_from_top + u_jitter.y) / u_size.y;
+    vec3 w_c = normalize(u_forward + x * u_right_scaled + y * u_up_scaled);
+
+    vec3 n = cross(w_c, v_dir);
+    float sin2 = dot(n, n);  // from the cross product: accurate when nearly parallel
+    if (sin2 < PARALLEL_EPS) {
+        discard;
+    }
+    float c = dot(w_c, v_m);
+    if (c * c >= u_radius * u_radius * sin2) {
+        discard;
+    }
+    float cos_cb = dot(w_c, v_dir);
+    float a = dot(w_c, v_w0);
+    float t_closest = (a - v_start_axial * cos_cb) / sin2;  // t_b of theory.md 2.9
+    float v_closest = (a * cos_cb - v_start_axial) / sin2;  // v_b
+    float s = texelFetch(u_surface_distance, texel, 0).r;
+    if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
+        discard;
+    }
+    float sin_theta = sqrt(sin2);
+    float u = abs(c) / sin_theta;
+#ifdef KERNEL_EPANECHNIKOV
+    float kernel = 0.75 * (1.0 - sqr(u / u_radius)) / u_radius;
+#else
+    float kernel = 0.5 / u_radius;
+#endif
+    float phase = hg_phase_dirs(v_dir, -w_c, v_g);
+    vec3 tau = camera_optical_depth(texel, t_closest) + v_sigma_t * v_closest;
+    vec3 radiance = kernel * phase / sin_theta * v_flux * exp_neg(tau);
+    if (any(isnan(radiance)) || any(isinf(radiance))) {
+        discard;  // firewall: never blend a non-finite value into the estimate
+    }
+    out_radiance = vec4(radiance, 1.0);
+}
+
+#endif
