@@ -54,8 +54,8 @@ class GpuBackend:
         self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
         self.target.clear()
-        self.beam_pass.execute(self.target, self.camera_textures, cam, radius, jitter,
-                               self.near, self.far)
+        self.beam_pass.execute(self.target, self.camera_textures.surface_distance,
+                               self.camera_textures, cam, radius, jitter, self.near, self.far)
         self.ctx.finish()
         t3 = clock()
         medium = self.target.read()[..., :3].astype(np.float64)

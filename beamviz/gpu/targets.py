@@ -79,10 +79,9 @@ class CameraTextures:
             self.layers = layers
         self.depth_layers.write(np.ascontiguousarray(packed, np.float32).tobytes())
 
-    def bind(self, surface_unit: int, depth_unit: int) -> None:
-        self.surface_distance.use(surface_unit)
-        assert self.depth_layers is not None, "upload() before bind()"
-        self.depth_layers.use(depth_unit)
+    def bind_depth(self, unit: int) -> None:
+        assert self.depth_layers is not None, "upload() before bind_depth()"
+        self.depth_layers.use(unit)
 
     def release(self) -> None:
         self.surface_distance.release()

@@ -21,6 +21,7 @@
 #include "common/math.glsl"
 #include "common/phase.glsl"
 #include "common/transmittance.glsl"
+#include "common/camera_depth.glsl"
 
 // Guard band around the billboard, in pixels (theory.md 4.3): the rasterizer snaps vertices
 // to a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
@@ -98,9 +99,7 @@ uniform vec3 u_up_scaled;       // up * tan(fov/2)
 uniform vec2 u_jitter;          // sub-pixel offset in pixels (x right, y down the image)
 uniform vec2 u_size;            // image size in pixels
 uniform float u_radius;
-uniform int u_layers;           // boundaries stored per pixel in u_camera_depth
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
-uniform sampler2DArray u_camera_depth;  // layer k: (t_k, optical depth rgb at t_k)
 
 flat in vec3 v_dir;
 flat in float v_length;
@@ -112,22 +111,6 @@ flat in vec3 v_sigma_t;
 flat in float v_g;
 
 out vec4 out_radiance;
-
-// Optical depth along the pixel ray at distance t: linear between stored boundaries (exact
-// for piecewise-homogeneous media, theory.md 5.2's "interpolate tau, never Tr").
-vec3 camera_optical_depth(ivec2 texel, float t) {
-    vec4 prev = texelFetch(u_camera_depth, ivec3(texel, 0), 0);
-    for (int k = 1; k < u_layers; ++k) {
-        vec4 next = texelFetch(u_camera_depth, ivec3(texel, k), 0);
-        if (t <= next.x) {
-            float span = next.x - prev.x;
-            float f = span > 0.0 ? (t - prev.x) / span : 0.0;
-            return mix(prev.yzw, next.yzw, f);
-        }
-        prev = next;
-    }
-    return prev.yzw;
-}
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);

@@ -46,9 +46,11 @@ class BeamSplatPass:
         if self.count:
             self.buffer.write(instances.tobytes())
 
-    def execute(self, target: PassTarget, camera_textures: CameraTextures,
-                camera: PinholeCamera, radius: float, jitter: tuple[float, float],
-                near: float, far: float) -> None:
+    def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
+                camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
+                jitter: tuple[float, float], near: float, far: float) -> None:
+        """Splat the uploaded beams into `target`, occluded by `surface_distance` (R32F,
+        distance along each pixel ray to the first visible surface)."""
         if self.count == 0:
             return
         p = self.program
@@ -64,7 +66,8 @@ class BeamSplatPass:
         p["u_layers"].value = camera_textures.layers
         p["u_surface_distance"].value = SURFACE_UNIT
         p["u_camera_depth"].value = DEPTH_UNIT
-        camera_textures.bind(SURFACE_UNIT, DEPTH_UNIT)
+        surface_distance.use(SURFACE_UNIT)
+        camera_textures.bind_depth(DEPTH_UNIT)
         target.fbo.use()
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         self.ctx.enable(moderngl.BLEND)
