@@ -14,6 +14,7 @@ from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE
 
 EXIT_INPUT = 2
+EXIT_NO_BACKEND = 3
 EXIT_INTERRUPTED = 130
 MAX_PIXELS = MAX_FILM_SIZE
 
@@ -92,8 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=_nonneg_int)
     render.add_argument("--max-bounces", type=_nonneg_int)
     render.add_argument("--kernel", choices=m.KERNELS)
-    render.add_argument("--backend", choices=("cpu",), default="cpu",
-                        help="cpu: the float64 reference renderer")
+    render.add_argument("--backend", choices=("gpu", "cpu"), default="gpu",
+                        help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
@@ -122,13 +123,31 @@ def _check_output(path: Path, flag: str) -> None:
         raise BeamvizInputError(f"{flag} {path}: is a folder, expected a file name")
 
 
+def _make_backend(name: str, prepared):
+    from beamviz.render_cpu import CpuBackend
+
+    if name == "cpu":
+        return CpuBackend(prepared)
+    from beamviz.gpu.context import GpuUnavailable
+    from beamviz.render_gpu import GpuBackend
+
+    try:
+        return GpuBackend(prepared)
+    except GpuUnavailable as err:
+        hint = "use --backend cpu to render without OpenGL"
+        raise BackendUnavailableError(f"{err} ({hint})") from None
+
+
+class BackendUnavailableError(Exception):
+    """No GL context could be made for the GPU backend."""
+
+
 def _render(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from beamviz.output.exr import write_exr
     from beamviz.output.png import write_png
     from beamviz.render import Renderer
-    from beamviz.render_cpu import CpuBackend
     from beamviz.scene.load import load_scene
     from beamviz.scene.prepare import prepare
 
@@ -141,7 +160,7 @@ def _render(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     prepared = prepare(scene)
     prepare_s = time.perf_counter() - t0
-    renderer = Renderer(prepared, CpuBackend(prepared))
+    renderer = Renderer(prepared, _make_backend(args.backend, prepared))
     passes = scene.render.passes
     bar = tqdm(total=passes, unit="pass", disable=args.quiet, file=sys.stderr,
                desc=Path(scene.source).stem)
@@ -167,12 +186,14 @@ def _render(args: argparse.Namespace) -> int:
             write_png(args.png, renderer.image, args.exposure)
     renderer.close()
     c = renderer.counters.values
+    stages = {"prepare": prepare_s, "shoot": c["Time/shoot s"]}
+    stages.update(getattr(renderer.backend, "stage_seconds", None)
+                  or {renderer.backend.name: c[f"Time/{renderer.backend.name} s"]})
     print(
         f"beamviz: {done} passes, {int(c['Shooter/beams'])} beams "
-        f"({int(c['Shooter/light paths'])} light paths) in {render_s:.2f} s: "
-        f"prepare {prepare_s:.2f} s, shoot {c['Time/shoot s']:.2f} s, "
-        f"{renderer.backend.name} {c[f'Time/{renderer.backend.name} s']:.2f} s; "
-        f"final radius {renderer.last_radius:.3g} m"
+        f"({int(c['Shooter/light paths'])} light paths), {renderer.backend.name} backend, "
+        f"{render_s:.2f} s: " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items())
+        + f"; final radius {renderer.last_radius:.3g} m"
         + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)"),
         file=sys.stderr,
     )
@@ -203,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
         return EXIT_INPUT
+    except BackendUnavailableError as err:
+        print(f"beamviz: error: {err}", file=sys.stderr)
+        return EXIT_NO_BACKEND
     except OSError as err:  # an output that cannot be written (permissions, disk full)
         print(f"beamviz: error: {err.filename or ''}: {err.strerror or err}", file=sys.stderr)
         return EXIT_INPUT

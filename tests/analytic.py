@@ -47,3 +47,44 @@ def single_scattering_point_light(eye, dirs, t_end, light_pos, intensity, sigma_
             total += 0.5 * (b - a) * (w @ integrand)
         out[k] = total
     return out
+
+
+def single_scattering_scene(g: float):
+    """The fog box with the light just outside the field of view (every ray passes ≥ 0.35 m
+    from it), single scattering only, chromatic σs."""
+    from tests.scenes import fog_box
+
+    return fog_box(**{"camera.position": [0.0, 1.5, 3.0], "camera.look_at": [0.0, 1.5, 0.0],
+                      "medium.0.g": g, "medium.0.sigma_s": [0.4, 0.3, 0.2],
+                      "render.beams_per_pass": 40000, "render.radius": 0.05})
+
+
+def single_scattering_reference(prepared, g: float) -> np.ndarray:
+    cam = prepared.camera
+    dirs = cam.pixel_directions()
+    exit_t = ray_box_exit(cam.position, dirs, (-4.0,) * 3, (4.0,) * 3)
+    ref = single_scattering_point_light(cam.position, dirs, exit_t, np.zeros(3),
+                                        prepared.lights.intensity[0], prepared.media.sigma_s[0],
+                                        prepared.media.sigma_t[0], g)
+    return ref.reshape(cam.height, cam.width, 3)
+
+
+def _block_means(img):
+    h, w = img.shape[:2]
+    return img.reshape(4, h // 4, 4, w // 4, 3).mean(axis=(1, 3))
+
+
+def check_single_scattering_convergence(renderer, g: float) -> None:
+    """Within 3 % on every 4×4 block of pixels (2 % overall) after 48 passes, and the
+    per-pixel RMS error at least 40 % below that of 3 passes."""
+    ref = single_scattering_reference(renderer.prepared, g)
+    renderer.run(3)
+    early = np.sqrt(np.mean((renderer.image / ref - 1.0) ** 2))
+    renderer.run(48)
+    img = renderer.image
+    late = np.sqrt(np.mean((img / ref - 1.0) ** 2))
+    blocks = _block_means(img) / _block_means(ref) - 1.0
+    assert np.abs(blocks).max() < 0.03, f"block errors {blocks.max():.4f} / {blocks.min():.4f}"
+    overall = img.mean(axis=(0, 1)) / ref.mean(axis=(0, 1)) - 1.0
+    assert np.abs(overall).max() < 0.02, overall
+    assert late < 0.6 * early, (early, late)
