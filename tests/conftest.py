@@ -15,3 +15,9 @@ import pytest
 def numpy_raises() -> Iterator[None]:
     with np.errstate(all="raise"):
         yield
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--regenerate-goldens", action="store_true",
+                     help="rewrite tests/golden/*.exr from the current renderer "
+                          "(only on the reference driver, Mesa llvmpipe)")
