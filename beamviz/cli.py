@@ -97,6 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
+    bench.add_argument("scene", type=Path, nargs="?", help="default: the bundled spotlight_fog")
+    bench.add_argument("--size", type=_pixels, default=512, help="image side in pixels")
+    bench.add_argument("--paths", default="1000,10000,100000",
+                       help="comma-separated light paths per pass to time")
+
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=Path)
     return parser
@@ -214,13 +220,29 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from beamviz.bench import run_bench
+    from beamviz.resources import data_folder
+    from beamviz.scene.load import load_scene
+
+    try:
+        counts = [int(x) for x in args.paths.split(",")]
+    except ValueError:
+        raise BeamvizInputError(
+            f"--paths {args.paths}: expected integers like 1000,10000") from None
+    if not counts or min(counts) < 1:
+        raise BeamvizInputError(f"--paths {args.paths}: every count must be ≥ 1")
+    path = args.scene or data_folder("scenes") / "spotlight_fog.toml"
+    print(run_bench(load_scene(path), size=args.size, path_counts=counts))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "render":
-            return _render(args)
-        return _info(args)
+        commands = {"render": _render, "info": _info, "bench": _bench}
+        return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
         return EXIT_INPUT

@@ -15,7 +15,8 @@
 //   in_length  [m]                                in_m       w_b x (start - eye), float64-made
 //   in_b       dot(start - eye, w_b), float64-made
 //   in_flux    Phi * sigma_s [W/m]                in_sigma_t [1/m]     in_g  HG asymmetry
-// Defines: KERNEL_EPANECHNIKOV (else box).
+// Defines: KERNEL_EPANECHNIKOV (else box); PLAIN_FILL replaces the estimator by a constant
+// write, so a benchmark can measure the same quads' bare fill cost.
 
 #include "common/constants.glsl"
 #include "common/math.glsl"
@@ -113,6 +114,10 @@ flat in float v_g;
 out vec4 out_radiance;
 
 void main() {
+#ifdef PLAIN_FILL
+    out_radiance = vec4(1e-6);
+    return;
+#endif
     ivec2 texel = ivec2(gl_FragCoord.xy);
     // The same pixel ray as the CPU reference (beamviz/camera.py pixel_directions).
     float row_from_top = u_size.y - gl_FragCoord.y;

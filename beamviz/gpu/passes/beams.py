@@ -19,9 +19,13 @@ INITIAL_CAPACITY = 4096  # beams; the instance buffer doubles when a pass needs 
 class BeamSplatPass:
     """Owns the beam program, the reusable instance buffer and its vertex array."""
 
-    def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str) -> None:
+    def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
+                 plain_fill: bool = False) -> None:
+        """`plain_fill` draws the same quads with a constant fragment (fill-rate bound)."""
         self.ctx = ctx
-        defines = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        defines: dict = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        if plain_fill:
+            defines["PLAIN_FILL"] = None
         defines["RADIUS_MIN"] = RADIUS_MIN
         self.program = shaders.program(ctx, "passes/beams.glsl", defines)
         self.capacity = 0
@@ -40,8 +44,10 @@ class BeamSplatPass:
                 self.capacity *= 2
             self._release_buffers()
             self.buffer = self.ctx.buffer(reserve=self.capacity * BEAM_INSTANCE_DTYPE.itemsize)
+            # skip_errors: the PLAIN_FILL variant leaves the estimator's attributes unused.
             self.vao = self.ctx.vertex_array(
-                self.program, [(self.buffer, BEAM_INSTANCE_FORMAT, *BEAM_INSTANCE_ATTRIBUTES)])
+                self.program, [(self.buffer, BEAM_INSTANCE_FORMAT, *BEAM_INSTANCE_ATTRIBUTES)],
+                skip_errors=True)
             self.reallocations += 1
         if self.count:
             self.buffer.write(instances.tobytes())
@@ -53,19 +59,24 @@ class BeamSplatPass:
         distance along each pixel ray to the first visible surface)."""
         if self.count == 0:
             return
-        p = self.program
-        p["u_camera_to_clip"].write(mat4_bytes(
+        values = {
+            "u_radius": radius,
+            "u_forward": tuple(camera.forward),
+            "u_pixel_angle": 2.0 * camera.tan_half_fov / camera.height,
+            "u_right_scaled": tuple(camera.right * camera.tan_half_fov * camera.aspect),
+            "u_up_scaled": tuple(camera.up * camera.tan_half_fov),
+            "u_jitter": jitter,
+            "u_size": (float(camera.width), float(camera.height)),
+            "u_layers": camera_textures.layers,
+            "u_surface_distance": SURFACE_UNIT,
+            "u_camera_depth": DEPTH_UNIT,
+        }
+        self.program["u_camera_to_clip"].write(mat4_bytes(
             camera.world_to_clip_camera_relative(near, far, jitter)))
-        p["u_radius"].value = radius
-        p["u_forward"].value = tuple(camera.forward)
-        p["u_pixel_angle"].value = 2.0 * camera.tan_half_fov / camera.height
-        p["u_right_scaled"].value = tuple(camera.right * camera.tan_half_fov * camera.aspect)
-        p["u_up_scaled"].value = tuple(camera.up * camera.tan_half_fov)
-        p["u_jitter"].value = jitter
-        p["u_size"].value = (float(camera.width), float(camera.height))
-        p["u_layers"].value = camera_textures.layers
-        p["u_surface_distance"].value = SURFACE_UNIT
-        p["u_camera_depth"].value = DEPTH_UNIT
+        for name, value in values.items():
+            uniform = self.program.get(name, None)  # absent when the variant does not use it
+            if uniform is not None:
+                uniform.value = value
         surface_distance.use(SURFACE_UNIT)
         camera_textures.bind_depth(DEPTH_UNIT)
         target.fbo.use()

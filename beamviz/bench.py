@@ -1,0 +1,122 @@
+"""`beamviz bench`: throughput of the CPU shooter and the GPU beam pass, as ratios measured in
+the same run (machines are noisy; ratios travel better than seconds).
+
+- Shooter: beams/s and light paths/s of `shoot_pass`, against the raw Embree nearest-hit
+  rate on the same scene (random rays from the lights), so the shooter's overhead over the
+  ray engine is one number.
+- GPU: ms per pass and beams/s of the beam splat for several beam counts at the bench
+  resolution, and the ratio to a plain additive pass drawing the same quads with a constant
+  fragment (the fill-rate bound).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from beamviz.beams import BeamBatch
+from beamviz.gpu.layouts import pack_beams
+from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.render_cpu import trace_camera
+from beamviz.render_gpu import GpuBackend
+from beamviz.scene.model import Scene
+from beamviz.scene.prepare import PreparedScene, prepare
+from beamviz.shoot.shooter import shoot_pass
+
+
+@dataclass(frozen=True)
+class GpuRow:
+    paths: int
+    beams: int
+    ms_per_pass: float
+    plain_ms_per_pass: float
+
+    @property
+    def beams_per_second(self) -> float:
+        return self.beams / (self.ms_per_pass / 1e3)
+
+
+def _best_of(repeats: int, fn) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def raycast_rate(prepared: PreparedScene, n: int = 200_000) -> float:
+    """Embree nearest hits per second for rays leaving the lights in random directions."""
+    rng = np.random.default_rng(0)
+    origins = prepared.lights.position[rng.integers(0, prepared.lights.count, n)]
+    dirs = rng.normal(size=(n, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    seconds = _best_of(3, lambda: prepared.engine.intersect(origins, dirs))
+    return n / seconds
+
+
+def shooter_rate(prepared: PreparedScene, paths: int) -> tuple[float, float]:
+    """(beams/s, light paths/s) of one pass of `paths` light paths (best of 3)."""
+    beams = len(shoot_pass(prepared, 1, paths).beams)
+    seconds = _best_of(3, lambda: shoot_pass(prepared, 1, paths))
+    return beams / seconds, paths / seconds
+
+
+def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) -> list[GpuRow]:
+    backend = GpuBackend(prepared)
+    plain = BeamSplatPass(backend.ctx, backend.shaders, kernel=prepared.settings.kernel,
+                          plain_fill=True)
+    cam = prepared.camera
+    radius = prepared.settings.radius
+    rows = []
+    try:
+        frame = trace_camera(prepared, (0.0, 0.0))
+        backend.camera_textures.upload(frame.walk, prepared.media.sigma_t)
+        for paths in path_counts:
+            beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
+            instances = pack_beams(beams, cam.position, prepared.media)
+            timings = []
+            for splat in (backend.beam_pass, plain):
+                def draw(splat=splat, instances=instances):
+                    splat.upload(instances)
+                    backend.target.clear()
+                    splat.execute(backend.target, backend.camera_textures.surface_distance,
+                                  backend.camera_textures, cam, radius, (0.0, 0.0),
+                                  backend.near, backend.far)
+                    backend.ctx.finish()
+                draw()  # warm-up: shader compile, buffer growth
+                timings.append(_best_of(repeats, draw) * 1e3)
+            rows.append(GpuRow(paths, len(beams), timings[0], timings[1]))
+    finally:
+        plain.release()
+        backend.close()
+    return rows
+
+
+def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
+    """Run every measurement and return a Markdown report."""
+    scene = replace(scene, film=replace(scene.film, width=size, height=size))
+    prepared = prepare(scene)
+    rays = raycast_rate(prepared)
+    beams_s, paths_s = shooter_rate(prepared, max(path_counts))
+    lines = [
+        f"Scene `{scene.source}` at {size}×{size}.",
+        "",
+        "| CPU stage | rate |",
+        "|---|---|",
+        f"| Embree nearest hits (random rays from the lights) | {rays / 1e6:.2f} M rays/s |",
+        f"| shooter, {max(path_counts)} light paths per pass | {beams_s / 1e6:.3f} M beams/s, "
+        f"{paths_s / 1e6:.3f} M paths/s |",
+        f"| shooter beams/s ÷ raw ray-cast rate | {beams_s / rays:.3f} |",
+        "",
+        "| light paths/pass | beams/pass | beam pass ms | M beams/s | plain fill ms | "
+        "beam ÷ plain |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in gpu_rows(prepared, path_counts):
+        lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
+                     f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
+                     f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} |")
+    return "\n".join(lines)
