@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import time
 from dataclasses import replace
@@ -15,7 +16,6 @@ from beamviz.scene.load import MAX_FILM_SIZE
 
 EXIT_INPUT = 2
 EXIT_NO_BACKEND = 3
-EXIT_INTERRUPTED = 130
 MAX_PIXELS = MAX_FILM_SIZE
 
 
@@ -95,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--kernel", choices=m.KERNELS)
     render.add_argument("--backend", choices=("gpu", "cpu"), default="gpu",
                         help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
+    render.add_argument("--checkpoint", type=Path,
+                        help="save the progressive state here (atomically) as passes finish")
+    render.add_argument("--checkpoint-every", type=_positive_int, default=8, metavar="N",
+                        help="checkpoint after every N passes (and on stop); default 8")
+    render.add_argument("--resume", type=Path, help="continue from this checkpoint")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
@@ -148,9 +153,28 @@ class BackendUnavailableError(Exception):
     """No GL context could be made for the GPU backend."""
 
 
+class _StopRequest:
+    """SIGINT/SIGTERM handler: the first signal lets the pass in flight finish, then the
+    render stops and keeps what it has; a second SIGINT drops the pass in flight."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum: int, frame) -> None:
+        if self.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + (self.signal or signal.SIGINT)
+
+
 def _render(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from beamviz.budget import check_memory
+    from beamviz.checkpoint import Checkpoint, scene_hash
     from beamviz.output.exr import write_exr
     from beamviz.output.png import write_png
     from beamviz.render import Renderer
@@ -162,31 +186,61 @@ def _render(args: argparse.Namespace) -> int:
     _check_output(args.output, "-o")
     if args.png is not None:
         _check_output(args.png, "--png")
+    if args.checkpoint is not None:
+        _check_output(args.checkpoint, "--checkpoint")
     scene = _apply_overrides(load_scene(args.scene), args)
+    check_memory(scene)
+    fingerprint = scene_hash(scene, args.backend)
+    resume = None
+    if args.resume is not None:
+        resume = Checkpoint.load(args.resume)
+        resume.check_matches(args.resume, fingerprint,
+                             (scene.film.height, scene.film.width, 3))
     t0 = time.perf_counter()
     prepared = prepare(scene)
     prepare_s = time.perf_counter() - t0
     renderer = Renderer(prepared, _make_backend(args.backend, prepared))
+    if resume is not None:
+        renderer.average.restore(resume.total, resume.passes)
+        renderer.last_radius = resume.radius
     passes = scene.render.passes
-    bar = tqdm(total=passes, unit="pass", disable=args.quiet, file=sys.stderr,
-               desc=Path(scene.source).stem)
-    interrupted = False
+
+    def save_checkpoint() -> None:
+        if args.checkpoint is not None and renderer.average.passes:
+            Checkpoint(renderer.average.sum, renderer.average.passes, renderer.last_radius,
+                       fingerprint).save(args.checkpoint)
+
+    stop = _StopRequest()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    bar = tqdm(total=passes, initial=renderer.average.passes, unit="pass", disable=args.quiet,
+               file=sys.stderr, desc=Path(scene.source).stem)
+
+    def on_pass(i: int) -> bool:
+        bar.update(1)
+        if i % args.checkpoint_every == 0:
+            save_checkpoint()
+        return stop.signal is None
+
     t1 = time.perf_counter()
     try:
-        renderer.run(passes, time_budget=args.time_budget, on_pass=lambda i: bar.update(1))
+        renderer.run(passes, time_budget=args.time_budget, on_pass=on_pass)
     except KeyboardInterrupt:
-        interrupted = True  # keep what the finished passes hold
+        stop.signal = signal.SIGINT  # the pass in flight is dropped; the average is intact
     finally:
         bar.close()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     render_s = time.perf_counter() - t1
+    interrupted = stop.signal is not None
     done = renderer.average.passes
     meta = {
         "scene": scene.source, "seed": scene.render.seed, "passes": done,
         "beams_per_pass": scene.render.beams_per_pass, "radius": scene.render.radius,
         "alpha": scene.render.alpha, "backend": renderer.backend.name,
-        "complete": "no" if interrupted else "yes",
+        "complete": "no" if interrupted or done < passes else "yes",
     }
     if done:
+        save_checkpoint()
         write_exr(args.output, renderer.image, meta)
         if args.png is not None:
             write_png(args.png, renderer.image, args.exposure)
@@ -205,8 +259,8 @@ def _render(args: argparse.Namespace) -> int:
     )
     print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
     if interrupted:
-        print(f"beamviz: interrupted after {done} passes", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"beamviz: interrupted; {args.output} holds {done} passes", file=sys.stderr)
+        return stop.exit_code
     return 0
 
 

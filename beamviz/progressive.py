@@ -36,13 +36,29 @@ class RunningAverage:
     """
 
     def __init__(self, shape: tuple[int, ...]) -> None:
-        self.sum = np.zeros(shape, np.float64)
-        self.passes = 0
+        # Sum and count live in one tuple, replaced by a single assignment, so an interrupt
+        # (a signal handler runs between bytecodes) never sees one updated without the other.
+        self._state = (np.zeros(shape, np.float64), 0)
 
     def add(self, image: np.ndarray) -> None:
-        self.sum += image
-        self.passes += 1
+        total, passes = self._state
+        self._state = (total + image, passes + 1)
+
+    def restore(self, total: np.ndarray, passes: int) -> None:
+        """Continue from a saved sum of `passes` pass images (a checkpoint)."""
+        if total.shape != self._state[0].shape:
+            raise ValueError(f"sum of shape {total.shape}, expected {self._state[0].shape}")
+        self._state = (np.array(total, np.float64), int(passes))
+
+    @property
+    def sum(self) -> np.ndarray:
+        return self._state[0]
+
+    @property
+    def passes(self) -> int:
+        return self._state[1]
 
     @property
     def mean(self) -> np.ndarray:
-        return self.sum / max(self.passes, 1)
+        total, passes = self._state
+        return total / max(passes, 1)

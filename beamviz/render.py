@@ -97,15 +97,16 @@ class Renderer:
         return image
 
     def run(self, passes: int, *, time_budget: float | None = None,
-            on_pass: Callable[[int], None] | None = None) -> int:
+            on_pass: Callable[[int], bool | None] | None = None) -> int:
         """Run passes 1..passes (continuing after those already done); stop after the pass
-        that crosses `time_budget` seconds. Returns the number of passes accumulated."""
+        that crosses `time_budget` seconds, or when `on_pass(i)` returns False. Returns the
+        number of passes accumulated."""
         start = time.perf_counter()
         first = self.average.passes + 1
         for i in range(first, passes + 1):
             self.run_pass(i)
-            if on_pass is not None:
-                on_pass(i)
+            if on_pass is not None and on_pass(i) is False:
+                break
             if time_budget is not None and time.perf_counter() - start >= time_budget:
                 break
         return self.average.passes

@@ -300,6 +300,9 @@ def _mesh(t: _Table, base_dir: Path) -> m.MeshShape:
     if not file.lower().endswith(MESH_SUFFIXES):
         raise t.error("file", f"must be an OBJ or PLY file, got {file!r}")
     path = base_dir / file
+    if not path.resolve().is_relative_to(base_dir.resolve()):
+        raise t.error("file", f"mesh {file!r} lies outside the scene's folder {base_dir}; "
+                              "keep meshes beside or below the scene file")
     if not path.is_file():
         raise t.error("file", f"mesh file not found: {path}")
     scale = t.vector("scale", (1.0, 1.0, 1.0))
@@ -446,5 +449,7 @@ def load_scene(path: str | os.PathLike) -> m.Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise SceneError(source, "", f"invalid TOML: {err}") from None
+        raise SceneError(source, "", f"invalid TOML: {' '.join(str(err).split())}") from None
+    except RecursionError:
+        raise SceneError(source, "", "invalid TOML: nested too deeply") from None
     return scene_from_dict(data, source=source, base_dir=path.parent)

@@ -1,0 +1,79 @@
+"""Progressive state saved to disk and restored, so a long render survives being stopped.
+
+A checkpoint holds the float64 running sum, the number of passes it holds, the radius of the
+last pass and a hash of everything that determines the passes (the scene with its settings,
+mesh file contents, the backend). Each pass draws from its own random stream (seed, pass
+index), so the pass index is the whole RNG position and a resumed render equals an
+uninterrupted one. Files are written atomically and read without pickle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from beamviz.errors import BeamvizInputError
+from beamviz.output.atomic import write_atomically
+from beamviz.scene import model as m
+
+FORMAT_VERSION = 1
+
+
+def scene_hash(scene: m.Scene, backend: str) -> str:
+    """SHA-256 of what decides the pass images: every authored value except the pass count
+    and file locations, mesh file contents, and the backend."""
+    data = dataclasses.asdict(scene)
+    data.pop("source")
+    data.pop("base_dir")
+    data["render"].pop("passes")
+    digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode())
+    for shape in scene.shapes:
+        if isinstance(shape.geometry, m.MeshShape):
+            digest.update((Path(scene.base_dir) / shape.geometry.file).read_bytes())
+    digest.update(backend.encode())
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    total: np.ndarray  # (H, W, 3) float64 sum of the pass images
+    passes: int
+    radius: float
+    scene_hash: str
+
+    def save(self, path: str | os.PathLike) -> None:
+        def write(temp: str) -> None:
+            with open(temp, "wb") as f:
+                np.savez(f, total=self.total, passes=self.passes, radius=self.radius,
+                         scene_hash=self.scene_hash, version=FORMAT_VERSION)
+
+        write_atomically(path, write)
+
+    @staticmethod
+    def load(path: str | os.PathLike) -> Checkpoint:
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if int(z["version"]) != FORMAT_VERSION:
+                    raise BeamvizInputError(f"{path}: checkpoint format {int(z['version'])}, "
+                                            f"this beamviz reads {FORMAT_VERSION}")
+                return Checkpoint(np.array(z["total"], np.float64), int(z["passes"]),
+                                  float(z["radius"]), str(z["scene_hash"]))
+        except FileNotFoundError:
+            raise BeamvizInputError(f"{path}: checkpoint file not found") from None
+        except (OSError, ValueError, KeyError) as err:
+            raise BeamvizInputError(f"{path}: not a beamviz checkpoint ({err})") from None
+
+    def check_matches(self, path: str | os.PathLike, expected_hash: str,
+                      shape: tuple[int, ...]) -> None:
+        if self.scene_hash != expected_hash:
+            raise BeamvizInputError(
+                f"{path}: checkpoint is from another scene or other settings (seed, beams per "
+                "pass, radius, size, backend...); resume with the same ones")
+        if self.total.shape != shape or not np.all(np.isfinite(self.total)):
+            raise BeamvizInputError(f"{path}: checkpoint image is damaged or of another size")

@@ -1,0 +1,113 @@
+// passes/surface_shade.glsl -- direct light leaving the visible diffuse surfaces toward the
+// eye (deferred: one full-screen triangle over the visibility written by surfaces.glsl).
+//
+// The GPU twin of beamviz/estimators/surface_direct.py, followed term by term:
+//   L = albedo / pi * sum_lights E V Tr_light,  times Tr_camera = exp(-tau_camera(t)),
+//   E = I cos / d^2 (point; spot inside its cone, -to_light . axis >= cos_max), or
+//   E = irradiance cos (directional, inside its aperture cylinder: along > 0, radial <= R),
+// with cos taken against the normal turned toward the viewer (surfaces are two-sided), every
+// light term evaluated at the surface point pushed u_ray_epsilon off the surface on the
+// viewer's side (the CPU's shadow-ray origin), V from the shadow maps (shadow_lookup.glsl)
+// and Tr_light analytic through the media regions (surface_media.glsl) over the shadow
+// ray's length d - u_ray_epsilon. The surface point is w_c t: on the pixel ray, at the
+// distance the visibility pass found, as the CPU's cam.position + direction * end_t.
+// Mirror and dielectric surfaces get 0 (their light arrives with surface photons).
+//
+//   out_radiance  rgb: radiance [W/(m^2 sr)]; a: 1 where a surface is seen, else 0.
+//
+// Defines: LIGHT_COUNT, REGION_COUNT (0 = no media), the bindings and units (see the
+// includes), KIND_DIFFUSE, LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL.
+
+#if defined VERTEX_SHADER
+
+void main() {
+    // One triangle that covers the whole viewport.
+    vec2 corner = vec2(float((gl_VertexID & 1) << 2) - 1.0, float((gl_VertexID & 2) << 1) - 1.0);
+    gl_Position = vec4(corner, 0.0, 1.0);
+}
+
+#elif defined FRAGMENT_SHADER
+
+#include "common/constants.glsl"
+#include "common/math.glsl"
+#include "common/transmittance.glsl"
+#include "common/camera_depth.glsl"
+#include "passes/surface_common.glsl"
+#include "passes/shadow_lookup.glsl"
+#if REGION_COUNT > 0
+#include "passes/surface_media.glsl"
+#endif
+
+layout(binding = DISTANCE_UNIT) uniform sampler2D u_distance;  // r: distance to the surface
+layout(binding = TRIANGLE_UNIT) uniform sampler2D u_triangle;  // r: its triangle index
+uniform float u_triangle_count;  // triangles uploaded; u_triangle >= this: no surface
+uniform float u_ray_epsilon;     // the scene's ray offset off surfaces [m]
+
+out vec4 out_radiance;
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    float triangle = texelFetch(u_triangle, texel, 0).r;
+    if (!(triangle < u_triangle_count)) {
+        out_radiance = vec4(0.0);
+        return;
+    }
+    TriangleRecord record = triangles[int(triangle)];
+    if (record.kind != KIND_DIFFUSE) {
+        out_radiance = vec4(0.0, 0.0, 0.0, 1.0);
+        return;
+    }
+    float t = texelFetch(u_distance, texel, 0).r;
+    vec3 w_c = surface_pixel_ray(gl_FragCoord.xy);
+    vec3 n_f = dot(record.normal, w_c) < 0.0 ? record.normal : -record.normal;
+    vec3 origin = w_c * t + n_f * u_ray_epsilon;
+
+    vec3 irradiance = vec3(0.0);
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
+        vec3 to_light;
+        float dist;
+        float falloff;
+        bool inside;
+        if (lights[i].kind == LIGHT_DIRECTIONAL) {
+            to_light = -lights[i].direction;
+            vec3 rel = origin - lights[i].position;
+            float along = dot(rel, lights[i].direction);
+            vec3 radial = rel - along * lights[i].direction;
+            inside = along > 0.0 && dot(radial, radial) <= sqr(lights[i].aperture_radius);
+            dist = max(along, 0.0);
+            falloff = 1.0;
+        } else {
+            vec3 delta = lights[i].position - origin;
+            dist = length(delta);
+            inside = dist > 0.0;
+            to_light = inside ? delta / dist : vec3(0.0);
+            if (lights[i].kind == LIGHT_SPOT) {
+                inside = inside && dot(-to_light, lights[i].direction) >= lights[i].cos_max;
+            }
+            falloff = inside ? 1.0 / (dist * dist) : 0.0;
+        }
+        float cos_theta = dot(n_f, to_light);
+        if (!(inside && cos_theta > 0.0)) {
+            continue;
+        }
+        if (!shadow_visible(i, origin, dist, cos_theta)) {
+            continue;
+        }
+#if REGION_COUNT > 0
+        vec3 tau = segment_optical_depth(origin, to_light, dist - u_ray_epsilon);
+#else
+        vec3 tau = vec3(0.0);
+#endif
+        irradiance += lights[i].intensity * (cos_theta * falloff) * exp_neg(tau);
+    }
+    vec3 radiance = record.albedo * INV_PI * irradiance
+                  * exp_neg(camera_optical_depth(texel, t));
+#ifndef BEAMVIZ_DEBUG
+    if (any(isnan(radiance)) || any(isinf(radiance))) {
+        radiance = vec3(0.0);  // firewall: a non-finite pixel never reaches the estimate
+    }
+#endif
+    out_radiance = vec4(radiance, 1.0);
+}
+
+#endif
