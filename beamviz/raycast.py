@@ -1,7 +1,9 @@
 """The ray engine: Embree (through embreex) over the prepared scene's triangles.
 
-Embree works in float32, so rays are cast from origins nudged off their surface by the
-scene's ray epsilon; every caller gets float64 distances back.
+Embree works in float32, so the triangles are stored relative to the centre of their bounds
+(precision then follows the scene's size, not its distance from the origin, theory.md §6)
+and rays are cast from origins nudged off their surface by the scene's ray epsilon; every
+caller gets float64 distances back.
 """
 
 from __future__ import annotations
@@ -24,9 +26,13 @@ class RayEngine:
     def __init__(self, triangles: np.ndarray) -> None:
         self.triangle_count = len(triangles)
         self._scene = None
+        self.centre = np.zeros(3)
         if self.triangle_count:
+            corners = triangles.reshape(-1, 3)
+            self.centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+            local = np.ascontiguousarray(triangles - self.centre, np.float32)
             self._scene = rtcore_scene.EmbreeScene()
-            mesh_construction.TriangleMesh(self._scene, np.ascontiguousarray(triangles, np.float32))
+            mesh_construction.TriangleMesh(self._scene, local)
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray,
                   tmax: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -49,7 +55,7 @@ class RayEngine:
         tri = np.full(n, MISS, dtype=np.int64)
         if n == 0 or self._scene is None:
             return t, tri
-        o = np.ascontiguousarray(origins, np.float32)
+        o = np.ascontiguousarray(origins - self.centre, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
         if tmax is None:
             result = self._scene.run(o, d, output=1)

@@ -246,7 +246,7 @@ def prepare(scene: m.Scene) -> PreparedScene:
     prepared = PreparedScene(
         scene=scene, camera=camera, media=media, surfaces=surfaces, lights=lights,
         triangles=triangles, triangle_normal=normals, triangle_surface=tri_surface,
-        bounds=(lo, hi), ray_epsilon=1e-5 * max(extent, float(np.abs(allpts).max())),
+        bounds=(lo, hi), ray_epsilon=1e-5 * extent,
         camera_medium=VACUUM, engine=RayEngine(triangles),
     )
     light_media = prepared.medium_at(lights.position)

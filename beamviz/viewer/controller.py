@@ -1,0 +1,365 @@
+"""The viewer's state and input rules, without any GL or window code.
+
+`ViewerController` owns what the user can change (camera, film size, α, beams per pass,
+exposure, gamma, which overlays show), the progression counter and its restart rule, the
+per-stage timings, and the overlay text. Real input (viewer/window.py) and scripted input
+(viewer/script.py) call the same methods, so a script exercises exactly the interactive
+paths, and all of it is testable without a display.
+
+Restart rule: anything that changes the passes themselves -- the camera, the film size, α,
+the beams per pass -- increments `generation` and starts the progression again at pass 1
+with the initial radius r_1. Exposure, gamma and the overlays only change how the running
+average is displayed, so they never restart it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from beamviz.progressive import radius_at
+from beamviz.render import BB1D_DIMENSION
+from beamviz.scene import model as m
+from beamviz.scene.load import MAX_FILM_SIZE
+from beamviz.viewer.camera_control import ViewCamera
+
+ORBIT_RADIANS_PER_PIXEL = 0.005
+DOLLY_PER_PIXEL = 0.01  # middle drag: distance × exp(dy · DOLLY_PER_PIXEL)
+DOLLY_PER_SCROLL = 0.1  # wheel: distance × exp(-offset · DOLLY_PER_SCROLL)
+FAST = 5.0  # shift multiplies the fly step
+EXPOSURE_STEP = 0.5  # stops (EV)
+GAMMA_STEP = 0.1
+GAMMA_RANGE = (0.5, 5.0)
+ALPHA_STEP = 0.05
+ALPHA_MIN = 0.05
+BEAMS_RANGE = (1, 10_000_000)
+DEFAULT_GAMMA = 2.2  # with this gamma the display is exactly the sRGB PNG preview tonemap
+MIN_WINDOW_WIDTH = 512  # the default zoom makes the window at least this wide
+
+#: (keys, what they do), for the help overlay and docs/viewer.md.
+HELP: tuple[tuple[str, str], ...] = (
+    ("left drag", "orbit around the target"),
+    ("ctrl+left drag", "look around (fly mode)"),
+    ("right / shift+left drag", "pan"),
+    ("middle drag, wheel", "dolly"),
+    ("arrows, PgUp/PgDn", "fly (shift: x5)"),
+    ("R", "reset to the scene camera"),
+    ("E / shift+E", f"exposure +/- {EXPOSURE_STEP} EV"),
+    ("G / shift+G", f"gamma +/- {GAMMA_STEP}"),
+    ("A / shift+A", f"alpha +/- {ALPHA_STEP} (restarts)"),
+    ("B / shift+B", "beams per pass x2 / /2 (restarts)"),
+    ("S", "save the average: EXR + PNG + JSON"),
+    ("O", "overlay on/off"),
+    ("H, F1", "this help"),
+    ("Esc, Q", "quit"),
+)
+
+
+def default_zoom(width: int) -> int:
+    """Integer display zoom that makes a `width`-pixel film at least MIN_WINDOW_WIDTH wide."""
+    return max(1, math.ceil(MIN_WINDOW_WIDTH / max(width, 1)))
+
+
+class Ema:
+    """Exponential moving average (weight `alpha` on the newest sample); None until fed."""
+
+    def __init__(self, alpha: float = 0.2) -> None:
+        self.alpha = alpha
+        self.value: float | None = None
+
+    def add(self, sample: float) -> None:
+        self.value = sample if self.value is None else (
+            self.value + self.alpha * (sample - self.value))
+
+    def reset(self) -> None:
+        self.value = None
+
+
+@dataclass
+class PassTiming:
+    """Where one pass's time went, in seconds (main thread unless noted)."""
+
+    shoot: float  # CPU beam shooting, in the worker
+    camera: float  # CPU camera tracing (GpuBackend stage "camera")
+    gl: float  # OpenGL: upload + raster + readback (GpuBackend stages)
+    accumulate: float  # firewall, running-average add, display texture upload
+    prepare: float = 0.0  # scene prepare (worker), pass 1 only
+
+
+@dataclass
+class Progress:
+    """Counters of the current progression (reset by every restart)."""
+
+    passes: int = 0  # accumulated on the GPU side (the displayed average)
+    cpu_passes: int = 0  # shot by the worker
+    photons_per_pass: int = 0  # light paths of the last pass
+    beams_last: int = 0  # beams stored by the last pass
+    beams_total: int = 0
+    radius: float = 0.0  # radius of the newest accumulated pass, m
+    started: float = field(default_factory=time.perf_counter)
+    first_pass_at: float | None = None
+    last_pass_at: float | None = None
+    dropped_pixels: int = 0
+    dropped_beams: int = 0
+
+
+class ViewerController:
+    """State, input handling and overlay text of the viewer (see the module docstring)."""
+
+    def __init__(self, scene: m.Scene, *, zoom: int | None = None,
+                 clock=time.perf_counter) -> None:
+        self.base = scene
+        self.clock = clock
+        self.zoom = zoom or default_zoom(scene.film.width)
+        self.camera = ViewCamera.from_scene(scene.camera)
+        self.film = (scene.film.width, scene.film.height)
+        self.framebuffer = (self.film[0] * self.zoom, self.film[1] * self.zoom)
+        self.alpha = scene.render.alpha
+        self.beams_per_pass = scene.render.beams_per_pass
+        self.exposure = 0.0
+        self.gamma = DEFAULT_GAMMA
+        self.show_overlay = True
+        self.show_help = False
+        self.generation = 1
+        self.restarts = 0
+        self.restart_reason = "start"
+        self.progress = Progress(started=clock())
+        self.ema = {name: Ema() for name in ("shoot", "camera", "gl", "accumulate", "main",
+                                             "display", "interval")}
+        self.prepare_seconds = 0.0
+        self.frame_times: deque[float] = deque(maxlen=120)
+        self.saved: list[Path] = []
+        self.status = ""  # last message (saved files, limits), shown under the stats
+        self.window_height = self.framebuffer[1]
+
+    # -- what the passes are computed from ---------------------------------------------------
+
+    def scene(self) -> m.Scene:
+        """The authored scene of the current progression (camera, film and settings applied)."""
+        render = replace(self.base.render, alpha=self.alpha, beams_per_pass=self.beams_per_pass)
+        return replace(self.base, camera=self.camera.to_scene(),
+                       film=m.Film(width=self.film[0], height=self.film[1]), render=render)
+
+    def restart(self, reason: str) -> None:
+        """Start the progression again at pass 1 (with r_1); older worker results go stale."""
+        self.generation += 1
+        self.restarts += 1
+        self.restart_reason = reason
+        self.progress = Progress(started=self.clock())
+        for name in ("interval",):
+            self.ema[name].reset()
+
+    # -- input -----------------------------------------------------------------------------
+
+    def key(self, name: str, mods: frozenset[str] = frozenset()) -> str | None:
+        """Apply one key press. Returns a command for the app ("save", "quit") or None.
+
+        `name` is an upper-case key name ("E", "F1", "UP", "PAGE_DOWN", "ESCAPE").
+        """
+        shift = "shift" in mods
+        sign = -1.0 if shift else 1.0
+        cam = self.camera
+        fly = cam.step * (FAST if shift else 1.0)
+        if name in ("H", "F1"):
+            self.show_help = not self.show_help
+        elif name == "O":
+            self.show_overlay = not self.show_overlay
+        elif name == "E":
+            self.exposure = round(self.exposure + sign * EXPOSURE_STEP, 6)
+        elif name == "G":
+            self.gamma = round(min(max(self.gamma + sign * GAMMA_STEP, GAMMA_RANGE[0]),
+                                   GAMMA_RANGE[1]), 6)
+        elif name == "A":
+            alpha = round(min(max(self.alpha + sign * ALPHA_STEP, ALPHA_MIN), 1.0), 6)
+            if alpha != self.alpha:
+                self.alpha = alpha
+                self.restart("alpha")
+        elif name == "B":
+            beams = self.beams_per_pass // 2 if shift else self.beams_per_pass * 2
+            beams = min(max(beams, BEAMS_RANGE[0]), BEAMS_RANGE[1])
+            if beams != self.beams_per_pass:
+                self.beams_per_pass = beams
+                self.restart("beams per pass")
+        elif name == "R":
+            self.camera = ViewCamera.from_scene(self.base.camera)
+            self.restart("camera reset")
+        elif name == "S":
+            return "save"
+        elif name in ("ESCAPE", "Q"):
+            return "quit"
+        elif name in ("UP", "DOWN", "LEFT", "RIGHT", "PAGE_UP", "PAGE_DOWN"):
+            forward = {"UP": fly, "DOWN": -fly}.get(name, 0.0)
+            right = {"RIGHT": fly, "LEFT": -fly}.get(name, 0.0)
+            up = {"PAGE_UP": fly, "PAGE_DOWN": -fly}.get(name, 0.0)
+            cam.fly(forward, right, up)
+            self.restart("camera fly")
+        return None
+
+    def drag(self, dx: float, dy: float, button: str = "left",
+             mods: frozenset[str] = frozenset()) -> None:
+        """A mouse drag by (dx, dy) window pixels (y down) with `button` held."""
+        if dx == 0 and dy == 0:
+            return
+        cam = self.camera
+        if button == "right" or (button == "left" and "shift" in mods):
+            mpp = cam.metres_per_pixel(self.window_height)
+            cam.pan(-dx * mpp, dy * mpp)  # the scene follows the mouse
+            self.restart("camera pan")
+        elif button == "middle":
+            cam.dolly(math.exp(dy * DOLLY_PER_PIXEL))
+            self.restart("camera dolly")
+        elif "ctrl" in mods:
+            cam.look(-dx * ORBIT_RADIANS_PER_PIXEL, -dy * ORBIT_RADIANS_PER_PIXEL)
+            self.restart("camera look")
+        else:
+            cam.orbit(-dx * ORBIT_RADIANS_PER_PIXEL, -dy * ORBIT_RADIANS_PER_PIXEL)
+            self.restart("camera orbit")
+
+    def scroll(self, offset: float) -> None:
+        if offset:
+            self.camera.dolly(math.exp(-offset * DOLLY_PER_SCROLL))
+            self.restart("camera dolly")
+
+    def resize(self, width: int, height: int) -> None:
+        """The window framebuffer is now width × height pixels: the film follows (÷ zoom)."""
+        self.framebuffer = (width, height)
+        self.window_height = max(height, 1)
+        if width < 1 or height < 1:
+            return  # minimised: keep the film; nothing is drawn
+        film = (min(max(width // self.zoom, 1), MAX_FILM_SIZE),
+                min(max(height // self.zoom, 1), MAX_FILM_SIZE))
+        if film != self.film:
+            self.film = film
+            self.restart("resize")
+
+    # -- progress reports from the app -----------------------------------------------------
+
+    def radius_of(self, pass_index: int) -> float:
+        s = self.base.render
+        return radius_at(pass_index, s.radius, self.alpha, BB1D_DIMENSION)
+
+    def pass_done(self, pass_index: int, *, photons: int, beams: int, radius: float,
+                  timing: PassTiming, dropped_pixels: int = 0, dropped_beams: int = 0) -> None:
+        """Book pass `pass_index` (of the current generation) as accumulated."""
+        p = self.progress
+        now = self.clock()
+        if p.last_pass_at is not None:
+            self.ema["interval"].add(now - p.last_pass_at)
+        if p.first_pass_at is None:
+            p.first_pass_at = now
+        p.last_pass_at = now
+        p.passes = pass_index
+        p.photons_per_pass = photons
+        p.beams_last = beams
+        p.beams_total += beams
+        p.radius = radius
+        p.dropped_pixels += dropped_pixels
+        p.dropped_beams += dropped_beams
+        for name in ("shoot", "camera", "gl", "accumulate"):
+            self.ema[name].add(getattr(timing, name))
+        self.ema["main"].add(timing.camera + timing.gl + timing.accumulate)
+        if timing.prepare:
+            self.prepare_seconds = timing.prepare
+
+    def worker_progress(self, cpu_passes: int) -> None:
+        self.progress.cpu_passes = cpu_passes
+
+    def frame_done(self, display_seconds: float) -> None:
+        self.frame_times.append(self.clock())
+        self.ema["display"].add(display_seconds)
+
+    # -- what the overlay shows --------------------------------------------------------------
+
+    def fps(self) -> float:
+        times = self.frame_times
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0])
+
+    def _ms(self, name: str) -> str:
+        value = self.ema[name].value
+        return "-" if value is None else f"{1e3 * value:.1f}"
+
+    def _rate(self, name: str) -> str:
+        value = self.ema[name].value
+        return "-" if not value else f"{1.0 / value:.1f}"
+
+    def overlay_lines(self) -> list[str]:
+        """The stats overlay, one string per line (pure ASCII: the font atlas covers 32-126)."""
+        p = self.progress
+        elapsed = self.clock() - p.started
+        radius = p.radius if p.passes else self.radius_of(1)
+        name = Path(self.base.source).stem
+        lines = [
+            f"beamviz view {name}  film {self.film[0]}x{self.film[1]}  zoom {self.zoom}  "
+            f"[H: help]",
+            f"pass GPU {p.passes}  CPU {p.cpu_passes}   generation {self.generation} "
+            f"({self.restart_reason})",
+            f"photons/pass {self.beams_per_pass}  beams/pass {p.beams_last}  "
+            f"total beams {p.beams_total}",
+            f"elapsed {elapsed:.2f} s  radius {radius:.4g} m  alpha {self.alpha:.2f}",
+            f"ms/pass: GL {self._ms('gl')}  CPU shoot {self._ms('shoot')}  "
+            f"CPU camera {self._ms('camera')}  accum {self._ms('accumulate')}",
+            f"passes/s {self._rate('interval')}  (GPU side {self._rate('main')}, "
+            f"shooter {self._rate('shoot')})  fps {self.fps():.1f}",
+            f"exposure {self.exposure:+.2f} EV  gamma {self.gamma:.2f}",
+        ]
+        if p.dropped_pixels or p.dropped_beams:
+            lines.append(f"firewall: {p.dropped_pixels} pixels, {p.dropped_beams} beams dropped")
+        if self.status:
+            lines.append(self.status)
+        return lines
+
+    def help_lines(self) -> list[str]:
+        width = max(len(keys) for keys, _ in HELP)
+        return ["keys"] + [f"{keys:<{width}}  {what}" for keys, what in HELP]
+
+    def snapshot(self) -> dict[str, Any]:
+        """The state as plain JSON types (script `dump`, the sidecar of a save)."""
+        p = self.progress
+        cam = self.camera.to_scene()
+        render = self.scene().render
+        return {
+            "scene": self.base.source,
+            "generation": self.generation,
+            "restarts": self.restarts,
+            "restart_reason": self.restart_reason,
+            "passes": p.passes,
+            "cpu_passes": p.cpu_passes,
+            "beams_total": p.beams_total,
+            "radius": p.radius if p.passes else self.radius_of(1),
+            "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
+                       "up": list(cam.up), "fov": cam.fov},
+            "film": {"width": self.film[0], "height": self.film[1]},
+            "render": {"beams_per_pass": render.beams_per_pass, "radius": render.radius,
+                       "alpha": render.alpha, "seed": render.seed,
+                       "max_bounces": render.max_bounces, "kernel": render.kernel,
+                       "jitter": render.jitter},
+            "zoom": self.zoom,
+            "framebuffer": list(self.framebuffer),
+            "exposure": self.exposure,
+            "gamma": self.gamma,
+            "show_overlay": self.show_overlay,
+            "show_help": self.show_help,
+            "ms_per_pass": {name: (None if e.value is None else 1e3 * e.value)
+                            for name, e in self.ema.items()},
+            "fps": self.fps(),
+            "overlay": self.overlay_lines(),
+            "help": self.help_lines() if self.show_help else [],
+            "saved": [str(path) for path in self.saved],
+        }
+
+
+def scene_with_view(scene: m.Scene, view: dict[str, Any]) -> m.Scene:
+    """Apply a `snapshot()` (or a save's JSON sidecar) to `scene`: the camera, film and
+    render settings the viewer showed, so a headless render can reproduce its image."""
+    cam = view["camera"]
+    camera = m.Camera(position=tuple(cam["position"]), look_at=tuple(cam["look_at"]),
+                      up=tuple(cam["up"]), fov=cam["fov"])
+    film = m.Film(**view["film"])
+    render = replace(scene.render, **view["render"])
+    return replace(scene, camera=camera, film=film, render=render)
