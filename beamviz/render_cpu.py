@@ -15,6 +15,7 @@ from beamviz.beams import BeamBatch
 from beamviz.estimators.bb1d import medium_radiance
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.scene.prepare import PreparedScene
+from beamviz.shoot.media import exp_neg
 from beamviz.tracing import Walk, walk
 
 
@@ -42,7 +43,7 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float]) -> Camera
     end = np.where(hit, w.end_t, 0.0)
     points = cam.position + directions * end[:, None]
     surface = direct_radiance(prepared, points, w.end_triangle, directions)
-    surface *= np.exp(-w.optical_depth(prepared.media.sigma_t, end))
+    surface *= exp_neg(w.optical_depth(prepared.media.sigma_t, end))
     return CameraFrame(directions, w, surface)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from beamviz.beams import BeamBatch
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.media import exp_neg
 from beamviz.shoot.phase import hg_eval
 from beamviz.tracing import Walk
 
@@ -93,7 +94,8 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
                                                                       media.g[medium[beam]]) / sin
         tau = _camera_optical_depth(walk, ray, media.sigma_t, t_b)
         tau += v_b[:, None] * media.sigma_t[medium[beam]]
-        contrib = weight[:, None] * np.exp(-tau) * flux[beam]
+        with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
+            contrib = weight[:, None] * exp_neg(tau) * flux[beam]
         for ch in range(3):
             out[:, ch] += np.bincount(ray, weights=contrib[:, ch], minlength=n_rays)
     return out

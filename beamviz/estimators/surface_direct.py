@@ -12,6 +12,7 @@ import numpy as np
 
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIFFUSE, LIGHT_DIRECTIONAL, PreparedScene
+from beamviz.shoot.media import exp_neg
 from beamviz.tracing import walk
 
 
@@ -68,8 +69,9 @@ def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle
                       tmax=dist[k] - prepared.ray_epsilon)
         visible = shadow.end_triangle == MISS
         tau = shadow.optical_depth(prepared.media.sigma_t, shadow.end_t)
-        contrib = (intensity[None, :] * (cos[k] * falloff[k])[:, None] * np.exp(-tau)
-                   * visible[:, None])
+        with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
+            contrib = (intensity[None, :] * (cos[k] * falloff[k])[:, None] * exp_neg(tau)
+                       * visible[:, None])
         irradiance[k] += contrib
     out[idx] = prepared.surfaces.albedo[s] / np.pi * irradiance
     return out

@@ -32,6 +32,14 @@ BEAM_INSTANCE_ATTRIBUTES = ("in_start", "in_dir", "in_length", "in_m", "in_b", "
 def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
     """Beam instances (B,) of BEAM_INSTANCE_DTYPE for a camera at `eye` (float64)."""
     out = np.zeros(len(beams), BEAM_INSTANCE_DTYPE)
+    # Values below float32's range (a 1e-300 m beam, the power left after σt·ℓ ~ 1e3)
+    # flush to zero on the cast, which is what they contribute anyway.
+    with np.errstate(under="ignore"):
+        _pack(out, beams, eye, media)
+    return out
+
+
+def _pack(out: np.ndarray, beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> None:
     w0 = beams["origin"] - eye
     direction = beams["direction"]
     medium = beams["medium"]
@@ -43,4 +51,3 @@ def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarr
     out["flux"] = beams["power"] * media.sigma_s[medium]
     out["sigma_t"] = media.sigma_t[medium]
     out["g"] = media.g[medium]
-    return out

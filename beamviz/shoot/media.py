@@ -13,11 +13,11 @@ import numpy as np
 EXP_LIMIT = 700.0  # exp() argument cap: keeps ratios of tiny exponentials finite
 
 
-def transmittance(sigma_t: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """exp(-σt d) per channel; σt (N, 3), d (N,). Infinite distance in vacuum gives 1."""
-    with np.errstate(invalid="ignore"):
-        tau = sigma_t * distance[:, None]
-    return np.exp(-np.nan_to_num(tau, nan=0.0))
+def exp_neg(tau: np.ndarray) -> np.ndarray:
+    """Transmittance exp(-τ) from optical depth τ ≥ 0; a very thick medium underflows to
+    exactly 0, which is the answer, not an error."""
+    with np.errstate(under="ignore"):
+        return np.exp(-tau)
 
 
 def sample_free_flight(sigma_t: np.ndarray, grey: np.ndarray, u_channel: np.ndarray,

@@ -1,0 +1,435 @@
+"""Tests of beamviz.gpu.passes.surfaces (SurfacePass) against the CPU reference.
+
+Each scene is rendered by the pass and by `trace_camera` (beamviz/render_cpu.py, float64
+with Embree's float32 hits) with the same jittered pixel rays, then compared:
+
+- distance: relative error < 1e-4 where both see a surface, away from silhouettes (a pixel
+  whose CPU distance differs by > 5 % from a 4-neighbour's, or whose neighbour sees none);
+- radiance: >= 98 % of the lit pixels within 1e-3 relative, and the mean over the pixels
+  that are not at a shadow or silhouette edge within 1e-3 relative. A shadow edge is a pixel
+  whose CPU "lit by light l" flag differs from a 4-neighbour's for some light (the shadow
+  map quantises the outline of a shadow to its texels; the bias misses contact shadows).
+
+The tolerances are float32's: the pass computes every term exactly as the CPU does (the
+tessellated sphere included), so away from edges the only differences are rounding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import moderngl
+import numpy as np
+import pytest
+
+from beamviz.estimators.surface_direct import direct_radiance
+from beamviz.gpu.passes.surfaces import (
+    LIGHT_RECORD_DTYPE,
+    MAP_CUBE,
+    MAP_ORTHOGRAPHIC,
+    MAP_PERSPECTIVE,
+    REGION_POLYTOPE,
+    REGION_RECORD_DTYPE,
+    SurfacePass,
+    medium_regions,
+)
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.gpu.targets import CameraTextures
+from beamviz.render_cpu import CameraFrame, trace_camera
+from beamviz.resources import data_folder
+from beamviz.scene.load import load_scene, scene_from_dict
+from beamviz.scene.model import Film, Scene
+from beamviz.scene.prepare import PreparedScene, prepare
+from beamviz.tracing import FAR
+
+WIDTH, HEIGHT = 96, 64
+JITTER = (0.23, -0.31)
+DISTANCE_RTOL = 1e-4
+RADIANCE_RTOL = 1e-3
+LIT_FRACTION = 0.98
+SILHOUETTE_JUMP = 0.05
+
+
+@pytest.fixture(scope="module")
+def shaders() -> ShaderLibrary:
+    return ShaderLibrary()
+
+
+# ------------------------------------------------------------------------------------------
+# Scenes
+
+
+def _film() -> dict[str, int]:
+    return {"width": WIDTH, "height": HEIGHT}
+
+
+def spotlight_fog() -> Scene:
+    scene = load_scene(data_folder("scenes") / "spotlight_fog.toml")
+    return dataclasses.replace(scene, film=Film(WIDTH, HEIGHT))
+
+
+def point_box_fog() -> Scene:
+    """A point light over a diffuse floor and wall, a diffuse box casting a shadow, and a box
+    of fog that the light legs enter and leave (the light itself is outside it)."""
+    return scene_from_dict({
+        "film": _film(),
+        "camera": {"position": [0.4, 1.6, 4.2], "look_at": [0.0, 0.4, 0.0], "fov": 55},
+        "light": [{"type": "point", "position": [0.3, 1.3, 0.2], "power": [40.0, 36.0, 30.0]}],
+        "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.05, 0.1, 0.15],
+                    "sigma_s": [0.3, 0.3, 0.3],
+                    "box": {"min": [-2.5, -0.1, -1.0], "max": [0.6, 1.0, 2.5]}}],
+        "shape": [
+            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
+             "size": [6.0, 6.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
+            {"type": "quad", "center": [0.0, 1.5, -1.5], "normal": [0.0, 0.0, 1.0],
+             "size": [6.0, 3.0], "material": {"type": "diffuse", "albedo": [0.5, 0.6, 0.7]}},
+            {"type": "box", "min": [-0.6, 0.0, -0.4], "max": [-0.1, 0.6, 0.1],
+             "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
+        ],
+    })
+
+
+def directional_sphere_medium() -> Scene:
+    """A directional light through an aperture, across a sphere of coloured smoke (a NULL
+    boundary: invisible, but it attenuates the light legs) onto a floor, beside a mirror."""
+    return scene_from_dict({
+        "film": _film(),
+        "camera": {"position": [0.0, 2.2, 4.0], "look_at": [0.0, 0.3, 0.0], "fov": 50},
+        "light": [{"type": "directional", "direction": [0.35, -1.0, 0.25],
+                   "irradiance": [3.0, 3.0, 3.0],
+                   "aperture": {"center": [-0.8, 3.0, -0.6], "radius": 1.3}}],
+        "medium": [{"name": "smoke", "type": "homogeneous", "sigma_a": [0.3, 0.6, 0.9],
+                    "sigma_s": [0.4, 0.4, 0.4]}],
+        "shape": [
+            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
+             "size": [5.0, 5.0], "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
+            {"type": "sphere", "center": [-0.3, 1.3, -0.2], "radius": 0.7,
+             "material": {"type": "null"}, "interior": "smoke"},
+            {"type": "quad", "center": [1.6, 0.5, -0.8], "normal": [-1.0, 0.0, 0.3],
+             "size": [1.0, 1.0], "material": {"type": "mirror"}},
+        ],
+    })
+
+
+def quad_back_side() -> Scene:
+    """A quad whose normal faces away from the camera, lit on the camera's side by a spot
+    (the shading normal must turn toward the viewer) and from behind by a point light
+    (which must not light the seen side)."""
+    return scene_from_dict({
+        "film": _film(),
+        "camera": {"position": [0.3, 0.2, 3.0], "look_at": [0.0, 0.0, 0.0], "fov": 45},
+        "light": [
+            {"type": "spot", "position": [0.6, 0.8, 1.5], "direction": [-0.4, -0.5, -1.0],
+             "cone_angle": 35, "power": [20.0, 20.0, 20.0]},
+            {"type": "point", "position": [0.0, 0.0, -1.0], "power": [50.0, 50.0, 50.0]},
+        ],
+        "medium": [{"name": "haze", "type": "homogeneous", "sigma_a": [0.1, 0.1, 0.1],
+                    "sigma_s": [0.1, 0.2, 0.3],
+                    "box": {"min": [-3.0, -3.0, 0.5], "max": [3.0, 3.0, 2.0]}}],
+        "shape": [
+            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, -1.0],
+             "size": [2.0, 1.5], "material": {"type": "diffuse", "albedo": [0.9, 0.5, 0.3]}},
+        ],
+    })
+
+
+SCENES = {
+    "spotlight_fog": spotlight_fog,
+    "point_box_fog": point_box_fog,
+    "directional_sphere_medium": directional_sphere_medium,
+    "quad_back_side": quad_back_side,
+}
+
+
+# ------------------------------------------------------------------------------------------
+# Rendering both ways
+
+
+@dataclasses.dataclass
+class Comparison:
+    prepared: PreparedScene
+    frame: CameraFrame
+    gpu_distance: np.ndarray  # (H, W)
+    gpu_radiance: np.ndarray  # (H, W, 4)
+    shadow_modes: tuple[int, ...]
+    region_kinds: tuple[int, ...]
+
+    @property
+    def cpu_distance(self) -> np.ndarray:
+        return self.frame.walk.end_t.reshape(HEIGHT, WIDTH)
+
+    @property
+    def cpu_radiance(self) -> np.ndarray:
+        return self.frame.surface.reshape(HEIGHT, WIDTH, 3)
+
+
+def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, scene: Scene) -> Comparison:
+    prepared = prepare(scene)
+    frame = trace_camera(prepared, JITTER)
+    camera_textures = CameraTextures(ctx, WIDTH, HEIGHT)
+    surface_pass = SurfacePass(ctx, shaders, prepared)
+    try:
+        assert surface_pass.supported, surface_pass.unsupported_reason
+        camera_textures.upload(frame.walk, prepared.media.sigma_t)
+        extent = prepared.extent
+        surface_pass.execute(prepared.camera, JITTER, camera_textures, 1e-4 * extent,
+                             1e4 * extent)
+        distance = surface_pass.read_distance().copy()
+        radiance = surface_pass.read_radiance().copy()
+        modes = tuple(s.mode for s in surface_pass.shadow_maps)
+        kinds = tuple(r.kind for r in surface_pass.regions)
+    finally:
+        ctx.detect_framebuffer(0).use()
+        surface_pass.release()
+        camera_textures.release()
+    return Comparison(prepared, frame, distance, radiance, modes, kinds)
+
+
+def _neighbours_differ(mask_or_values: np.ndarray, differ) -> np.ndarray:
+    """(H, W) bool: some 4-neighbour differs from the pixel by `differ(a, b)`."""
+    out = np.zeros(mask_or_values.shape[:2], bool)
+    a = mask_or_values
+    for axis in (0, 1):
+        n = a.shape[axis]
+        lo = [slice(None)] * a.ndim
+        hi = [slice(None)] * a.ndim
+        lo[axis], hi[axis] = slice(0, n - 1), slice(1, n)
+        d = differ(a[tuple(lo)], a[tuple(hi)])
+        if d.ndim > 2:
+            d = d.any(axis=tuple(range(2, d.ndim)))
+        olo = [slice(None)] * 2
+        ohi = [slice(None)] * 2
+        olo[axis], ohi[axis] = slice(0, n - 1), slice(1, n)
+        out[tuple(olo)] |= d
+        out[tuple(ohi)] |= d
+    return out
+
+
+def silhouette_pixels(cpu_distance: np.ndarray) -> np.ndarray:
+    def jump(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        both = fa & fb
+        rel = np.zeros(a.shape)
+        rel[both] = np.abs(a[both] - b[both]) / np.minimum(a[both], b[both])
+        return (fa != fb) | (rel > SILHOUETTE_JUMP)
+
+    return _neighbours_differ(cpu_distance, jump)
+
+
+def lit_by_light(prepared: PreparedScene, frame: CameraFrame) -> np.ndarray:
+    """(H, W, L) bool: the CPU's direct light from light l reaches the pixel's surface."""
+    cam = prepared.camera
+    w = frame.walk
+    end = np.where(np.isfinite(w.end_t), w.end_t, 0.0)
+    points = cam.position + frame.directions * end[:, None]
+    masks = []
+    for li in range(prepared.lights.count):
+        one = dataclasses.replace(prepared.lights, **{
+            f.name: getattr(prepared.lights, f.name)[li:li + 1]
+            for f in dataclasses.fields(prepared.lights)})
+        single = dataclasses.replace(prepared, lights=one)
+        radiance = direct_radiance(single, points, w.end_triangle, frame.directions)
+        masks.append(radiance.max(axis=1) > 0)
+    return np.stack(masks, axis=1).reshape(HEIGHT, WIDTH, -1)
+
+
+@dataclasses.dataclass
+class Metrics:
+    distance_max_rel: float
+    hit_mismatch: int
+    lit: int
+    lit_within: float
+    interior_max_rel: float
+    interior_mean_rel: float
+    edge_pixels: int
+
+
+def measure(c: Comparison) -> Metrics:
+    cpu_d, gpu_d = c.cpu_distance, c.gpu_distance
+    silhouette = silhouette_pixels(cpu_d)
+    cpu_hit = np.isfinite(cpu_d)
+    gpu_hit = gpu_d < 0.5 * FAR
+    # Where the GPU sees nothing it must hold FAR exactly (the beam pass reads it).
+    assert np.all(gpu_d[~gpu_hit] == np.float32(FAR))
+    mismatch = int(np.sum((cpu_hit != gpu_hit) & ~silhouette))
+    both = cpu_hit & gpu_hit & ~silhouette
+    distance_rel = np.abs(gpu_d[both] - cpu_d[both]) / cpu_d[both]
+
+    cpu_r = c.cpu_radiance
+    gpu_r = c.gpu_radiance[..., :3].astype(np.float64)
+    shadow_edge = _neighbours_differ(lit_by_light(c.prepared, c.frame), np.not_equal)
+    edge = silhouette | shadow_edge
+    lit = (cpu_r.max(axis=2) > 0) | (gpu_r.max(axis=2) > 0)
+    scale = np.maximum(cpu_r.max(axis=2), 1e-30)
+    rel = np.abs(gpu_r - cpu_r).max(axis=2) / scale
+    interior = ~edge
+    cpu_mean = cpu_r[interior].mean(axis=0)
+    gpu_mean = gpu_r[interior].mean(axis=0)
+    mean_rel = float(np.max(np.abs(gpu_mean - cpu_mean) / np.maximum(cpu_mean, 1e-30)))
+    interior_lit = interior & lit
+    return Metrics(
+        distance_max_rel=float(distance_rel.max()) if distance_rel.size else 0.0,
+        hit_mismatch=mismatch,
+        lit=int(lit.sum()),
+        lit_within=float(np.mean(rel[lit] < RADIANCE_RTOL)) if lit.any() else 1.0,
+        interior_max_rel=float(rel[interior_lit].max()) if interior_lit.any() else 0.0,
+        interior_mean_rel=mean_rel,
+        edge_pixels=int(edge.sum()),
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# Comparisons with the CPU reference
+
+
+@pytest.fixture(scope="module", params=sorted(SCENES))
+def comparison(request: pytest.FixtureRequest, gl_ctx: moderngl.Context,
+               shaders: ShaderLibrary) -> Iterator[Comparison]:
+    before = gl_ctx.error
+    assert before == "GL_NO_ERROR", before
+    result = render_both(gl_ctx, shaders, SCENES[request.param]())
+    assert gl_ctx.error == "GL_NO_ERROR"
+    yield result
+
+
+def test_scene_exercises_what_it_is_for(comparison: Comparison, gpu_ctx: moderngl.Context) -> None:
+    name = comparison.prepared.scene.source
+    lights = comparison.prepared.lights
+    modes = comparison.shadow_modes
+    assert len(modes) == lights.count
+    expected = {0: MAP_CUBE, 1: MAP_PERSPECTIVE, 2: MAP_ORTHOGRAPHIC}
+    assert modes == tuple(expected[int(k)] for k in lights.kind), name
+    m = measure(comparison)
+    assert m.lit > 200, f"{name}: only {m.lit} lit pixels; the scene tests too little"
+
+
+def test_distance_matches_cpu(comparison: Comparison, gpu_ctx: moderngl.Context) -> None:
+    m = measure(comparison)
+    assert m.hit_mismatch == 0, f"{m.hit_mismatch} pixels disagree on whether a surface is seen"
+    assert m.distance_max_rel < DISTANCE_RTOL, m
+
+
+def test_radiance_matches_cpu(comparison: Comparison, gpu_ctx: moderngl.Context) -> None:
+    m = measure(comparison)
+    assert m.lit_within >= LIT_FRACTION, m
+    assert m.interior_mean_rel < RADIANCE_RTOL, m
+
+
+def test_radiance_alpha_marks_seen_surfaces(comparison: Comparison,
+                                            gpu_ctx: moderngl.Context) -> None:
+    alpha = comparison.gpu_radiance[..., 3]
+    seen = comparison.gpu_distance < 0.5 * FAR
+    assert np.array_equal(alpha == 1.0, seen)
+    assert np.all(alpha[~seen] == 0.0)
+
+
+def test_sphere_medium_is_its_tessellation() -> None:
+    # The CPU traces the icosphere, so the pass must too: its chord planes are the faces.
+    prepared = prepare(directional_sphere_medium())
+    regions, reason = medium_regions(prepared)
+    assert reason is None
+    (sphere,) = regions
+    assert sphere.kind == REGION_POLYTOPE
+    tris = prepared.triangles[prepared.triangle_surface == 1]
+    assert len(sphere.planes) == len(tris)
+    rel = tris - sphere.lo
+    dist = np.einsum("pc,ptc->pt", sphere.planes[:, :3], rel)
+    np.testing.assert_allclose(dist, sphere.planes[:, 3:4] * np.ones((1, 3)), atol=1e-12)
+    np.testing.assert_allclose(sphere.sigma_t, [0.7, 1.0, 1.3])
+
+
+def test_opaque_boundaries_add_no_region() -> None:
+    # spotlight_fog's diffuse sphere has vacuum inside the fog, but a visible light leg never
+    # crosses it, so only the fog box is a region.
+    regions, reason = medium_regions(prepare(spotlight_fog()))
+    assert reason is None
+    assert [r.label for r in regions] == ["medium[0].box"]
+
+
+# ------------------------------------------------------------------------------------------
+# Unsupported scenes and layouts
+
+
+TETRA_OBJ = """v 0 0 0
+v 1 0 0
+v 0 1 0
+v 0 0 1
+f 1 3 2
+f 1 2 4
+f 1 4 3
+f 2 3 4
+"""
+
+
+def mesh_medium_scene(tmp_path: Path) -> Scene:
+    (tmp_path / "tetra.obj").write_text(TETRA_OBJ)
+    data: dict[str, Any] = {
+        "film": {"width": 16, "height": 12},
+        "camera": {"position": [0.3, 0.3, 3.0], "look_at": [0.3, 0.3, 0.0]},
+        "light": [{"type": "point", "position": [0.0, 2.0, 1.0], "power": [1.0, 1.0, 1.0]}],
+        "medium": [{"name": "ink", "type": "homogeneous", "sigma_a": [1.0, 1.0, 1.0],
+                    "sigma_s": [0.0, 0.0, 0.0]}],
+        "shape": [
+            {"type": "quad", "center": [0.0, -0.5, 0.0], "normal": [0.0, 1.0, 0.0],
+             "size": [4.0, 4.0]},
+            {"type": "mesh", "file": "tetra.obj", "material": {"type": "null"},
+             "interior": "ink"},
+        ],
+    }
+    return scene_from_dict(data, base_dir=tmp_path)
+
+
+def test_mesh_bounded_medium_is_unsupported(gpu_ctx: moderngl.Context, shaders: ShaderLibrary,
+                                            tmp_path: Path) -> None:
+    prepared = prepare(mesh_medium_scene(tmp_path))
+    surface_pass = SurfacePass(gpu_ctx, shaders, prepared, shadow_resolution=64)
+    try:
+        assert surface_pass.supported is False
+        assert "ink" in surface_pass.unsupported_reason
+        assert "mesh" in surface_pass.unsupported_reason
+        assert surface_pass.shadow_maps == ()
+        # The visibility half still works: the beams need the distance.
+        frame = trace_camera(prepared, (0.0, 0.0))
+        camera_textures = CameraTextures(gpu_ctx, 16, 12)
+        camera_textures.upload(frame.walk, prepared.media.sigma_t)
+        surface_pass.execute(prepared.camera, (0.0, 0.0), camera_textures, 1e-3, 1e3)
+        distance = surface_pass.read_distance()
+        cpu = frame.walk.end_t.reshape(12, 16)
+        seen = np.isfinite(cpu) & ~silhouette_pixels(cpu)
+        np.testing.assert_allclose(distance[seen], cpu[seen], rtol=DISTANCE_RTOL)
+        assert np.all(surface_pass.read_radiance() == 0.0)
+        camera_textures.release()
+    finally:
+        surface_pass.release()
+
+
+def test_opaque_mesh_with_camera_outside_is_supported(tmp_path: Path) -> None:
+    (tmp_path / "tetra.obj").write_text(TETRA_OBJ)
+    scene = scene_from_dict({
+        "camera": {"position": [0.3, 0.3, 3.0], "look_at": [0.3, 0.3, 0.0]},
+        "light": [{"type": "point", "position": [0.0, 2.0, 1.0], "power": [1.0, 1.0, 1.0]}],
+        "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.1, 0.1, 0.1],
+                    "sigma_s": [0.1, 0.1, 0.1],
+                    "box": {"min": [-2.0, -2.0, -2.0], "max": [2.0, 2.0, 2.0]}}],
+        "shape": [{"type": "mesh", "file": "tetra.obj"}],
+    }, base_dir=tmp_path)
+    regions, reason = medium_regions(prepare(scene))
+    assert reason is None
+    assert [r.label for r in regions] == ["medium[0].box"]
+
+
+def test_block_layouts_match_the_driver(gpu_ctx: moderngl.Context,
+                                        shaders: ShaderLibrary) -> None:
+    prepared = prepare(directional_sphere_medium())
+    surface_pass = SurfacePass(gpu_ctx, shaders, prepared, shadow_resolution=64)
+    try:
+        program = surface_pass.shade_program
+        lights = max(prepared.lights.count, 1)
+        assert program["LightBlock"].size == lights * LIGHT_RECORD_DTYPE.itemsize
+        assert program["RegionBlock"].size == len(surface_pass.regions) * \
+            REGION_RECORD_DTYPE.itemsize
+    finally:
+        surface_pass.release()
