@@ -65,3 +65,41 @@ class BeamBatch:
         return BeamBatch(np.concatenate([b.data for b in batches]),
                          sum(b.dropped_nonfinite for b in batches),
                          sum(b.dropped_empty for b in batches))
+
+
+POINT_DTYPE = np.dtype([
+    # Filled by the shooter at each medium collision (the course's storeVolumePhoton):
+    ("position", np.float64, 3),   # collision point, world space, m
+    ("direction", np.float64, 3),  # unit travel direction arriving at the collision
+    ("power", np.float64, 3),      # flux with σs/σt folded in (spectral MIS weight), W
+    ("medium", np.int32),          # medium id
+    ("bounce", np.int32),          # scattering events before the segment that ended here
+])
+
+
+@dataclass(frozen=True)
+class PointBatch:
+    """One pass's volume photons. Their power carries the collision weight σs Tr / pdf
+    (σs/σt in grey media), so point-data estimators take no explicit σs (theory.md §1)."""
+
+    data: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, field: str) -> np.ndarray:
+        return self.data[field]
+
+    @staticmethod
+    def build(position, direction, power, medium, bounce) -> PointBatch:
+        data = np.zeros(len(position), POINT_DTYPE)
+        data["position"], data["direction"], data["power"] = position, direction, power
+        data["medium"], data["bounce"] = medium, bounce
+        keep = np.all(np.isfinite(data["power"]), axis=1) & np.any(data["power"] > 0, axis=1)
+        return PointBatch(data[keep])
+
+    @staticmethod
+    def concatenate(batches: list[PointBatch]) -> PointBatch:
+        if not batches:
+            return PointBatch(np.zeros(0, POINT_DTYPE))
+        return PointBatch(np.concatenate([b.data for b in batches]))

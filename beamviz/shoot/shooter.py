@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beamviz.beams import BeamBatch
+from beamviz.beams import BeamBatch, PointBatch
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM, PreparedScene
 from beamviz.shoot import media as free_flight
@@ -51,11 +51,12 @@ class EnergyLedger:
 
 @dataclass(frozen=True)
 class ShotPass:
-    """The shooter's output for one pass."""
+    """The shooter's output for one pass (`points` is empty unless asked for)."""
 
     beams: BeamBatch
     ledger: EnergyLedger
     paths: int
+    points: PointBatch
 
 
 class _Paths:
@@ -79,11 +80,13 @@ class _Paths:
         return len(self.pos)
 
 
-def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None) -> ShotPass:
+def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None, *,
+               store_points: bool = False) -> ShotPass:
     """Trace `n_paths` light paths (default: the scene's beams_per_pass) for pass `pass_index`.
 
     The random stream depends only on (seed, pass_index), so the same pass always gives the
-    same beams.
+    same beams (and the same points: storing them draws no random numbers).
+    `store_points` also keeps a volume photon at every medium collision.
     """
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
@@ -99,6 +102,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     g = np.concatenate([mtab.g, [0.0]])
     eps = prepared.ray_epsilon
     beams: list[BeamBatch] = []
+    points: list[PointBatch] = []
 
     for _ in range(MAX_STEPS):
         if len(paths) == 0:
@@ -134,6 +138,10 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                                                  grey[med[collide]], d[collide])
         ledger.absorbed_medium += (old - new).sum(axis=0)
         paths.power[collide] = new
+        if store_points:
+            points.append(PointBatch.build(
+                paths.pos[collide] + paths.dir[collide] * d[collide, None], paths.dir[collide],
+                new, med[collide], paths.bounce[collide]))
         paths.pos[collide] = paths.pos[collide] + paths.dir[collide] * d[collide, None]
         paths.dir[collide] = hg_sample(paths.dir[collide], g[med[collide]],
                                        u[collide, 2], u[collide, 3])
@@ -178,7 +186,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
-    return ShotPass(batch, ledger, n_paths)
+    return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points))
 
 
 def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarray,

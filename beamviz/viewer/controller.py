@@ -315,8 +315,8 @@ class ViewerController:
         return lines
 
     def help_lines(self) -> list[str]:
-        width = max(len(keys) for keys, _ in HELP)
-        return ["keys"] + [f"{keys:<{width}}  {what}" for keys, what in HELP]
+        """The help overlay: "keys<TAB>what they do" (the overlay aligns the tab)."""
+        return ["keys (H or F1 hides this)"] + [f"{keys}\t{what}" for keys, what in HELP]
 
     def snapshot(self) -> dict[str, Any]:
         """The state as plain JSON types (script `dump`, the sidecar of a save)."""

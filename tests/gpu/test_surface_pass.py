@@ -72,19 +72,21 @@ def spotlight_fog() -> Scene:
 
 
 def point_box_fog() -> Scene:
-    """A point light over a diffuse floor and wall, a diffuse box casting a shadow, and a box
-    of fog that the light legs enter and leave (the light itself is outside it)."""
+    """A point light over a diffuse floor, a diffuse box casting a shadow, a wall behind, and
+    a box of fog holding the floor and the box; the light (above the fog) and the wall are
+    outside it, so light legs both enter and leave the fog. (Each shape lies wholly inside
+    or outside the fog: the CPU gives a whole shape the medium at its centre.)"""
     return scene_from_dict({
         "film": _film(),
         "camera": {"position": [0.4, 1.6, 4.2], "look_at": [0.0, 0.4, 0.0], "fov": 55},
         "light": [{"type": "point", "position": [0.3, 1.3, 0.2], "power": [40.0, 36.0, 30.0]}],
         "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.05, 0.1, 0.15],
                     "sigma_s": [0.3, 0.3, 0.3],
-                    "box": {"min": [-2.5, -0.1, -1.0], "max": [0.6, 1.0, 2.5]}}],
+                    "box": {"min": [-3.0, -0.1, -2.0], "max": [3.0, 0.9, 3.0]}}],
         "shape": [
-            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
-             "size": [6.0, 6.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
-            {"type": "quad", "center": [0.0, 1.5, -1.5], "normal": [0.0, 0.0, 1.0],
+            {"type": "quad", "center": [0.0, 0.0, 0.5], "normal": [0.0, 1.0, 0.0],
+             "size": [6.0, 5.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
+            {"type": "quad", "center": [0.0, 1.5, -2.2], "normal": [0.0, 0.0, 1.0],
              "size": [6.0, 3.0], "material": {"type": "diffuse", "albedo": [0.5, 0.6, 0.7]}},
             {"type": "box", "min": [-0.6, 0.0, -0.4], "max": [-0.1, 0.6, 0.1],
              "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
@@ -97,7 +99,7 @@ def directional_sphere_medium() -> Scene:
     boundary: invisible, but it attenuates the light legs) onto a floor, beside a mirror."""
     return scene_from_dict({
         "film": _film(),
-        "camera": {"position": [0.0, 2.2, 4.0], "look_at": [0.0, 0.3, 0.0], "fov": 50},
+        "camera": {"position": [0.3, 2.4, 2.6], "look_at": [0.2, 0.0, 0.1], "fov": 50},
         "light": [{"type": "directional", "direction": [0.35, -1.0, 0.25],
                    "irradiance": [3.0, 3.0, 3.0],
                    "aperture": {"center": [-0.8, 3.0, -0.6], "radius": 1.3}}],
@@ -106,7 +108,7 @@ def directional_sphere_medium() -> Scene:
         "shape": [
             {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
              "size": [5.0, 5.0], "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
-            {"type": "sphere", "center": [-0.3, 1.3, -0.2], "radius": 0.7,
+            {"type": "sphere", "center": [-0.3, 1.3, -0.2], "radius": 0.8,
              "material": {"type": "null"}, "interior": "smoke"},
             {"type": "quad", "center": [1.6, 0.5, -0.8], "normal": [-1.0, 0.0, 0.3],
              "size": [1.0, 1.0], "material": {"type": "mirror"}},
