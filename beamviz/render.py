@@ -15,20 +15,23 @@ from typing import Protocol
 
 import numpy as np
 
-from beamviz.beams import BeamBatch
+from beamviz.beams import BeamBatch, PointBatch
 from beamviz.progressive import RunningAverage, radius_at
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_CAMERA, pass_rng
 from beamviz.shoot.shooter import shoot_pass
 
-BB1D_DIMENSION = 1
+BB1D_DIMENSION = 1  # blur dimension of the GPU's Beam×Beam 1D estimate
 
 
 class Backend(Protocol):
     name: str
 
-    def render_pass(self, beams: BeamBatch, radius: float,
-                    jitter: tuple[float, float]) -> np.ndarray: ...
+    blur_dimension: int
+    needs_points: bool
+
+    def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
+                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray: ...
 
     def close(self) -> None: ...
 
@@ -71,16 +74,17 @@ class Renderer:
 
     def radius(self, pass_index: int) -> float:
         s = self.prepared.settings
-        return radius_at(pass_index, s.radius, s.alpha, BB1D_DIMENSION)
+        return radius_at(pass_index, s.radius, s.alpha, self.backend.blur_dimension)
 
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
         t0 = time.perf_counter()
-        shot = shoot_pass(self.prepared, pass_index)
+        shot = shoot_pass(self.prepared, pass_index, store_points=self.backend.needs_points)
         t1 = time.perf_counter()
         radius = self.radius(pass_index)
-        image = self.backend.render_pass(shot.beams, radius, pass_jitter(self.prepared,
-                                                                          pass_index))
+        image = self.backend.render_pass(shot.beams, radius,
+                                         pass_jitter(self.prepared, pass_index), shot.points,
+                                         pass_index)
         t2 = time.perf_counter()
         finite = np.isfinite(image)
         if not finite.all():  # firewall: one NaN would poison the average forever

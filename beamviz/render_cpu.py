@@ -11,11 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.beams import BeamBatch
-from beamviz.estimators.bb1d import medium_radiance
+from beamviz.beams import BeamBatch, PointBatch
+from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
+from beamviz.shoot.rng import STREAM_ESTIMATOR, pass_rng
 from beamviz.tracing import Walk, walk
 
 
@@ -48,21 +49,28 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float]) -> Camera
 
 
 class CpuBackend:
-    """Float64 reference evaluation of a pass (see the module docstring)."""
+    """Float64 reference evaluation of a pass (see the module docstring), with any of the
+    registered medium estimators (Beam×Beam 1D by default)."""
 
     name = "cpu"
 
-    def __init__(self, prepared: PreparedScene) -> None:
+    def __init__(self, prepared: PreparedScene, estimator: str = "bb1d") -> None:
         self.prepared = prepared
+        self.estimator = registry.get(estimator)
+        self.blur_dimension = self.estimator.dimension
+        self.needs_points = self.estimator.needs_points
 
-    def render_pass(self, beams: BeamBatch, radius: float,
-                    jitter: tuple[float, float]) -> np.ndarray:
+    def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
+                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray:
         """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light."""
         p = self.prepared
         cam = p.camera
         frame = trace_camera(p, jitter)
-        radiance = medium_radiance(cam.position, frame.directions, frame.walk, beams, p.media,
-                                   radius, p.settings.kernel)
+        inputs = registry.EstimateInputs(
+            cam.position, frame.directions, frame.walk, beams,
+            points if points is not None else PointBatch.concatenate([]), p.media, radius,
+            p.settings.kernel, pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR))
+        radiance = self.estimator.evaluate(inputs)
         return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
 
     def close(self) -> None:

@@ -14,7 +14,7 @@ from collections import defaultdict
 import moderngl
 import numpy as np
 
-from beamviz.beams import BeamBatch
+from beamviz.beams import BeamBatch, PointBatch
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
@@ -28,6 +28,8 @@ class GpuBackend:
     """Evaluates pass images with OpenGL (see the module docstring)."""
 
     name = "gpu"
+    blur_dimension = 1  # Beam×Beam 1D
+    needs_points = False
 
     def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None) -> None:
         self.prepared = prepared
@@ -42,8 +44,9 @@ class GpuBackend:
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
 
-    def render_pass(self, beams: BeamBatch, radius: float,
-                    jitter: tuple[float, float]) -> np.ndarray:
+    def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
+                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray:
+        """Image (H, W, 3) of one pass; `points` and `pass_index` are unused (beams only)."""
         p = self.prepared
         cam = p.camera
         clock = time.perf_counter

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-# Stream purposes, so the shooter and the camera jitter of one pass never share numbers.
-STREAM_SHOOT, STREAM_CAMERA = 0, 1
+# Stream purposes, so the shooter, the camera jitter and camera-side estimator sampling of
+# one pass never share numbers.
+STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR = 0, 1, 2
 
 
 def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:
