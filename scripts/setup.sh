@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything beamviz needs on a fresh Debian/Ubuntu machine: the Mesa OpenGL stack
 # (llvmpipe through EGL works without a GPU), Xvfb for the windowed viewer and its tests, and
-# the Python package itself. `--test` also installs the test extras.
+# the Python package itself. `--test` also installs the test and reference-renderer extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sudo_cmd=""
@@ -16,5 +16,5 @@ if [ -n "$missing" ]; then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq $missing >/dev/null
 fi
 extras=""
-[ "${1:-}" = "--test" ] && extras="[test]"
+[ "${1:-}" = "--test" ] && extras="[test,reference]"
 python3 -m pip install -q --disable-pip-version-check -e ".${extras}"

@@ -21,8 +21,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from beamviz.progressive import radius_at
-from beamviz.render import BB1D_DIMENSION
 from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE
 from beamviz.viewer.camera_control import ViewCamera
@@ -51,7 +49,7 @@ HELP: tuple[tuple[str, str], ...] = (
     ("E / shift+E", f"exposure +/- {EXPOSURE_STEP} EV"),
     ("G / shift+G", f"gamma +/- {GAMMA_STEP}"),
     ("A / shift+A", f"alpha +/- {ALPHA_STEP} (restarts)"),
-    ("B / shift+B", "beams per pass x2 / /2 (restarts)"),
+    ("B / shift+B", "beams per pass: double / halve (restarts)"),
     ("S", "save the average: EXR + PNG + JSON"),
     ("O", "overlay on/off"),
     ("H, F1", "this help"),
@@ -238,10 +236,6 @@ class ViewerController:
 
     # -- progress reports from the app -----------------------------------------------------
 
-    def radius_of(self, pass_index: int) -> float:
-        s = self.base.render
-        return radius_at(pass_index, s.radius, self.alpha, BB1D_DIMENSION)
-
     def pass_done(self, pass_index: int, *, photons: int, beams: int, radius: float,
                   timing: PassTiming, dropped_pixels: int = 0, dropped_beams: int = 0) -> None:
         """Book pass `pass_index` (of the current generation) as accumulated."""
@@ -292,7 +286,7 @@ class ViewerController:
         """The stats overlay, one string per line (pure ASCII: the font atlas covers 32-126)."""
         p = self.progress
         elapsed = self.clock() - p.started
-        radius = p.radius if p.passes else self.radius_of(1)
+        radius = p.radius if p.passes else self.base.render.radius  # r_1 before pass 1
         name = Path(self.base.source).stem
         lines = [
             f"beamviz view {name}  film {self.film[0]}x{self.film[1]}  zoom {self.zoom}  "
@@ -331,7 +325,7 @@ class ViewerController:
             "passes": p.passes,
             "cpu_passes": p.cpu_passes,
             "beams_total": p.beams_total,
-            "radius": p.radius if p.passes else self.radius_of(1),
+            "radius": p.radius if p.passes else self.base.render.radius,
             "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
                        "up": list(cam.up), "fov": cam.fov},
             "film": {"width": self.film[0], "height": self.film[1]},

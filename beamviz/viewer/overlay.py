@@ -59,7 +59,7 @@ def compose(stats: list[str], help_lines: list[str], atlas: FontAtlas,
         part, stats_w, stats_h = _panel(stats, atlas, MARGIN, MARGIN, scale)
         records += part
     if help_lines:
-        probe, help_w, _ = _panel(help_lines, atlas, 0.0, 0.0, scale)
+        _, help_w, _ = _panel(help_lines, atlas, 0.0, 0.0, scale)
         if stats and MARGIN + stats_w + MARGIN + help_w + MARGIN <= screen_size[0]:
             left, top = MARGIN + stats_w + MARGIN, MARGIN
         else:

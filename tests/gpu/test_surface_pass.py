@@ -96,13 +96,14 @@ def point_box_fog() -> Scene:
 
 def directional_sphere_medium() -> Scene:
     """A directional light through an aperture, across a sphere of coloured smoke (a NULL
-    boundary: invisible, but it attenuates the light legs) onto a floor, beside a mirror."""
+    boundary: invisible, but it attenuates the light legs) onto a floor, with a mirror and a
+    glass block in the beam: both cast shadows (any non-NULL surface stops a shadow ray)."""
     return scene_from_dict({
         "film": _film(),
         "camera": {"position": [0.3, 2.4, 2.6], "look_at": [0.2, 0.0, 0.1], "fov": 50},
-        "light": [{"type": "directional", "direction": [0.35, -1.0, 0.25],
+        "light": [{"type": "directional", "direction": [0.7, -1.0, 0.3],
                    "irradiance": [3.0, 3.0, 3.0],
-                   "aperture": {"center": [-0.8, 3.0, -0.6], "radius": 1.3}}],
+                   "aperture": {"center": [-1.6, 3.0, -0.8], "radius": 1.3}}],
         "medium": [{"name": "smoke", "type": "homogeneous", "sigma_a": [0.3, 0.6, 0.9],
                     "sigma_s": [0.4, 0.4, 0.4]}],
         "shape": [
@@ -110,8 +111,10 @@ def directional_sphere_medium() -> Scene:
              "size": [5.0, 5.0], "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
             {"type": "sphere", "center": [-0.3, 1.3, -0.2], "radius": 0.8,
              "material": {"type": "null"}, "interior": "smoke"},
-            {"type": "quad", "center": [1.6, 0.5, -0.8], "normal": [-1.0, 0.0, 0.3],
-             "size": [1.0, 1.0], "material": {"type": "mirror"}},
+            {"type": "quad", "center": [1.1, 0.45, -0.6], "normal": [-1.0, 0.0, 0.3],
+             "size": [0.8, 0.9], "material": {"type": "mirror"}},
+            {"type": "box", "min": [0.3, 0.0, 0.6], "max": [0.6, 0.35, 0.9],
+             "material": {"type": "dielectric", "ior": 1.5}},
         ],
     })
 

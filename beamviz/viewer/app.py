@@ -1,0 +1,394 @@
+"""The viewer application: `run_viewer()` opens a window and runs the progressive loop.
+
+It owns the schedule, not the passes. Per loop iteration, on the main thread:
+
+1. poll input (viewer/window.py) and feed it to the controller (viewer/controller.py); let
+   the script (viewer/script.py) fire the events that are due;
+2. if the controller's generation moved (camera, film, α or beams per pass changed), hand the
+   new authored scene to the worker (viewer/pipeline.py), which prepares it and shoots
+   pass 1, 2, ... with `shoot_pass` -- the headless renderer's own shooter;
+3. take the next shot pass, if one is ready, and evaluate it with `GpuBackend.render_pass`
+   with `Renderer.radius(i)` and `pass_jitter(prepared, i)`, then add it to
+   `Renderer.average` (`accumulate_pass`, which mirrors `Renderer.run_pass` after the shoot);
+4. draw the average (viewer/display.py) and the overlay (viewer/overlay.py), swap.
+
+So the image after N passes of a camera is the headless `Renderer(...).run(N)` image of that
+camera; only who runs the shooter and when differs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from beamviz.errors import BeamvizInputError
+from beamviz.gpu.context import GpuUnavailable
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.output.exr import write_exr
+from beamviz.output.png import write_png
+from beamviz.render import Renderer, pass_jitter
+from beamviz.render_gpu import GpuBackend
+from beamviz.scene import model as m
+from beamviz.scene.load import MAX_FILM_SIZE, load_scene
+from beamviz.scene.prepare import PreparedScene, prepare
+from beamviz.shoot.shooter import ShotPass, shoot_pass
+from beamviz.viewer.controller import DEFAULT_GAMMA, PassTiming, ViewerController
+from beamviz.viewer.display import DisplayPass
+from beamviz.viewer.font import font_atlas
+from beamviz.viewer.overlay import OverlayPass, compose
+from beamviz.viewer.pipeline import PassResult, ShooterWorker
+from beamviz.viewer.script import ScriptEvent, ScriptPlayer, load_script
+
+EXIT_OK = 0
+EXIT_NO_DISPLAY = 3  # the CLI's EXIT_NO_BACKEND: no window / GL 4.5 context
+EXIT_INTERRUPTED = 130
+IDLE_WAIT_S = 0.1  # longest sleep between frames with nothing to do (the overlay's clock)
+RESIZE_WAIT_S = 5.0  # a scripted resize gives up waiting for the window after this
+
+
+def accumulate_pass(renderer: Renderer, pass_index: int, shot: ShotPass,
+                    shoot_seconds: float) -> tuple[np.ndarray, int]:
+    """Evaluate and accumulate pass `pass_index` from its beams: `Renderer.run_pass` after its
+    `shoot_pass` call, line for line (tests/viewer/test_app.py holds them equal).
+
+    Returns the pass image and the number of non-finite pixels the firewall dropped.
+    """
+    t1 = time.perf_counter()
+    radius = renderer.radius(pass_index)
+    image = renderer.backend.render_pass(shot.beams, radius,
+                                         pass_jitter(renderer.prepared, pass_index), shot.points,
+                                         pass_index)
+    t2 = time.perf_counter()
+    finite = np.isfinite(image)
+    dropped = 0
+    if not finite.all():  # firewall: one NaN would poison the average forever
+        dropped = int((~finite).sum())
+        renderer.counters.add("Firewall/non-finite pixels dropped", dropped)
+        image = np.where(finite, image, 0.0)
+    renderer.average.add(image)
+    c = renderer.counters
+    c.add("Shooter/light paths", shot.paths)
+    c.add("Shooter/beams", len(shot.beams))
+    c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
+    c.add("Time/shoot s", shoot_seconds)
+    c.add(f"Time/{renderer.backend.name} s", t2 - t1)
+    renderer.last_radius = radius
+    return image, dropped
+
+
+def shoot_for_gpu(prepared: PreparedScene, pass_index: int) -> ShotPass:
+    """The worker's job for one pass: `shoot_pass` as `Renderer.run_pass` calls it for the
+    GPU backend."""
+    return shoot_pass(prepared, pass_index, store_points=GpuBackend.needs_points)
+
+
+def _next_free_stem(folder: Path, stem: str) -> Path:
+    for n in range(1, 100_000):
+        base = folder / f"{stem}-view-{n:03d}"
+        if not any(base.with_suffix(s).exists() for s in (".exr", ".png", ".json")):
+            return base
+    raise BeamvizInputError(f"{folder}: too many saved views of {stem}")
+
+
+class ViewerApp:
+    """The window, the worker, the renderer of the current progression, and the loop."""
+
+    def __init__(self, scene: m.Scene, *, save_dir: Path, events: list[ScriptEvent] = (),
+                 zoom: int | None = None, visible: bool = True,
+                 max_passes: int | None = None) -> None:
+        from beamviz.viewer.window import Window  # glfw only once a window is wanted
+
+        self.controller = ViewerController(scene, zoom=zoom)
+        self.save_dir = save_dir
+        self.player = ScriptPlayer(list(events))
+        self.max_passes = max_passes
+        c = self.controller
+        name = Path(scene.source).stem
+        self.window = Window(*c.framebuffer, f"beamviz view - {name}", visible=visible)
+        try:
+            self.ctx = self.window.ctx
+            fb = self.window.framebuffer_size
+            if fb != c.framebuffer and fb[0] > 0:  # e.g. a HiDPI screen: keep the film
+                c.zoom = max(1, round(fb[0] / c.film[0]))
+                c.framebuffer, c.window_height = fb, fb[1]
+            self.shaders = ShaderLibrary()
+            self.display = DisplayPass(self.ctx, self.shaders)
+            self.atlas = font_atlas()
+            self.overlay = OverlayPass(self.ctx, self.shaders, self.atlas)
+        except BaseException:
+            self.window.close()
+            raise
+        self.renderer: Renderer | None = None
+        self.renderer_generation = 0
+        self.worker = ShooterWorker(prepare, shoot_for_gpu, notify=self.window.wake,
+                                    max_passes=max_passes)
+        self.quit = False
+        self._resize_target: tuple[tuple[int, int], float] | None = None
+
+    # -- the loop --------------------------------------------------------------------------
+
+    def run(self) -> int:
+        try:
+            while not self.quit and not self.window.should_close:
+                self._handle(self.window.poll())
+                self._play_script()
+                if self.quit or self.window.should_close:
+                    break
+                self._sync_worker()
+                did_pass = self._accumulate()
+                self._frame()
+                if not did_pass and not self._script_ready():
+                    self._handle(self.window.wait(IDLE_WAIT_S))
+            return EXIT_OK
+        except KeyboardInterrupt:
+            return EXIT_INTERRUPTED
+        finally:
+            self.close()
+
+    def _handle(self, events: list[tuple]) -> None:
+        c = self.controller
+        for event in events:
+            kind = event[0]
+            if kind == "key":
+                self._command(c.key(event[1], event[2]))
+            elif kind == "drag":
+                c.drag(event[1], event[2], event[3], event[4])
+            elif kind == "scroll":
+                c.scroll(event[1])
+            elif kind == "resize":
+                c.resize(event[1], event[2])
+
+    def _command(self, command: str | None) -> None:
+        if command == "save":
+            self.save()
+        elif command == "quit":
+            self.quit = True
+
+    def _script_ready(self) -> bool:
+        """Whether the script has an event to fire now (so the loop must not sleep)."""
+        p = self.player
+        if p.finished or self._resize_target is not None:
+            return False
+        return p.events[p.position].after_pass <= self.controller.progress.passes
+
+    def _play_script(self) -> None:
+        c = self.controller
+        if self._resize_target is not None:
+            size, deadline = self._resize_target
+            if c.framebuffer != size and time.perf_counter() < deadline:
+                return  # wait for the window system to apply the resize
+            if c.framebuffer != size:
+                print(f"beamviz: warning: the window did not become {size[0]}x{size[1]}; "
+                      f"it is {c.framebuffer[0]}x{c.framebuffer[1]}", file=sys.stderr)
+            self._resize_target = None
+        while not self.quit and (event := self.player.due(c.progress.passes)) is not None:
+            action, value = event.action, event.value
+            if action == "key":
+                self._command(c.key(value, event.mods))
+            elif action == "mouse_drag":
+                c.drag(value[0], value[1], event.button, event.mods)
+            elif action == "scroll":
+                c.scroll(value)
+            elif action == "resize":
+                self.window.set_size(*value)
+                self._resize_target = (tuple(value), time.perf_counter() + RESIZE_WAIT_S)
+                self._handle(self.window.poll())
+                if c.framebuffer != tuple(value):
+                    return
+                self._resize_target = None
+            elif action == "screenshot":
+                self.screenshot(self.save_dir / value)
+            elif action == "dump":
+                self._write_json(self.save_dir / value, c.snapshot())
+            elif action == "close":
+                self.window.request_close()
+            elif action == "quit":
+                self.quit = True
+
+    def _sync_worker(self) -> None:
+        c = self.controller
+        if self.worker.generation != c.generation:
+            self.worker.restart(c.generation, c.scene())
+
+    def _accumulate(self) -> bool:
+        """Evaluate and add the next shot pass, if the worker has one ready."""
+        c = self.controller
+        result = self.worker.take()
+        if self.worker.generation == c.generation:
+            c.worker_progress(self.worker.shot_passes)
+        if result is None or result.generation != c.generation:
+            return False
+        renderer = self._renderer_for(result)
+        backend = renderer.backend
+        assert result.pass_index == renderer.average.passes + 1, "passes arrive in order"
+        before = dict(backend.stage_seconds)
+        t0 = time.perf_counter()
+        _, dropped = accumulate_pass(renderer, result.pass_index, result.shot,
+                                     result.shoot_seconds)
+        self.display.upload(renderer.average.mean)
+        t1 = time.perf_counter()
+        delta = {k: backend.stage_seconds[k] - before.get(k, 0.0) for k in backend.stage_seconds}
+        gl = delta.get("upload", 0.0) + delta.get("raster", 0.0) + delta.get("readback", 0.0)
+        camera = delta.get("camera", 0.0)
+        timing = PassTiming(shoot=result.shoot_seconds, camera=camera, gl=gl,
+                            accumulate=max(t1 - t0 - gl - camera, 0.0),
+                            prepare=result.prepare_seconds)
+        c.pass_done(result.pass_index, photons=result.shot.paths, beams=len(result.shot.beams),
+                    radius=renderer.last_radius, timing=timing, dropped_pixels=dropped,
+                    dropped_beams=result.shot.beams.dropped_nonfinite)
+        return True
+
+    def _renderer_for(self, result: PassResult) -> Renderer:
+        """The renderer of `result`'s progression: a new one (with a fresh average and a
+        backend for its camera and film) on the first pass of a generation."""
+        if self.renderer is not None and self.renderer.prepared is result.prepared:
+            return self.renderer
+        if self.renderer is not None:
+            self._release_renderer()
+        self.renderer = Renderer(result.prepared, GpuBackend(result.prepared, self.ctx))
+        self.renderer_generation = result.generation
+        return self.renderer
+
+    def _release_renderer(self) -> None:
+        backend = self.renderer.backend
+        backend.close()
+        backend.shaders.clear()  # its programs: this context outlives many backends
+        self.renderer = None
+
+    def _frame(self) -> None:
+        t0 = time.perf_counter()
+        self.draw()
+        self.window.swap()
+        self.controller.frame_done(time.perf_counter() - t0)
+
+    def draw(self) -> None:
+        """Draw the current average and the overlay into the window's back buffer."""
+        c = self.controller
+        size = self.window.framebuffer_size
+        if size[0] < 1 or size[1] < 1:
+            return  # minimised
+        screen = self.ctx.screen
+        self.display.execute(screen, size, c.exposure, c.gamma)
+        if c.show_overlay:
+            stats = c.overlay_lines()
+            help_lines = c.help_lines() if c.show_help else []
+            self.overlay.execute(screen, size, compose(stats, help_lines, self.atlas, size))
+
+    # -- outputs ---------------------------------------------------------------------------
+
+    def save(self) -> list[Path]:
+        """Write the current average as EXR (linear), PNG (as displayed) and JSON (the view:
+        camera, film, settings, passes), named <scene>-view-NNN.* in the save folder."""
+        c = self.controller
+        r = self.renderer
+        if r is None or self.renderer_generation != c.generation or r.average.passes == 0:
+            c.status = "nothing to save yet: no pass of this view has finished"
+            return []
+        mean = r.average.mean
+        base = _next_free_stem(self.save_dir, Path(c.base.source).stem)
+        view = c.snapshot()
+        settings = r.prepared.settings
+        meta = {"scene": c.base.source, "seed": settings.seed, "passes": r.average.passes,
+                "beams_per_pass": settings.beams_per_pass, "radius": settings.radius,
+                "alpha": settings.alpha, "backend": r.backend.name, "viewer": "yes",
+                "camera": json.dumps(view["camera"])}
+        exr, png, sidecar = (base.with_suffix(s) for s in (".exr", ".png", ".json"))
+        write_exr(exr, mean, meta)
+        # The PNG is what the window shows: the display pass's curve is the PNG tonemap of
+        # (saturated, exposed radiance)^(GAMMA_REF / gamma).
+        with np.errstate(under="ignore"):
+            shown = np.clip(mean * 2.0 ** c.exposure, 0.0, 1.0) ** (DEFAULT_GAMMA / c.gamma)
+        write_png(png, shown)
+        c.saved.append(exr)
+        c.status = f"saved {exr.name} (+ .png, .json) after {r.average.passes} passes"
+        view = c.snapshot()
+        view["files"] = {"exr": exr.name, "png": png.name}
+        view["passes"] = r.average.passes
+        self._write_json(sidecar, view)
+        return [exr, png, sidecar]
+
+    def screenshot(self, path: Path) -> None:
+        """Draw a frame and write the window framebuffer (overlay included) as a PNG."""
+        from PIL import Image
+
+        self.draw()
+        width, height = self.window.framebuffer_size
+        data = self.ctx.screen.read(viewport=(0, 0, width, height), components=3)
+        pixels = np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1]
+        Image.fromarray(np.ascontiguousarray(pixels), mode="RGB").save(path)
+
+    @staticmethod
+    def _write_json(path: Path, data: dict) -> None:
+        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+
+    def close(self) -> None:
+        self.worker.stop()
+        if self.renderer is not None:
+            self._release_renderer()
+        self.display.release()
+        self.overlay.release()
+        self.window.close()
+
+
+def _check_size(value: int | None, flag: str) -> None:
+    if value is not None and not 1 <= value <= MAX_FILM_SIZE:
+        raise BeamvizInputError(f"{flag} must be in 1..{MAX_FILM_SIZE}, got {value}")
+
+
+def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None = None,
+               script: Path | None = None, save_dir: Path = Path("."),
+               beams_per_pass: int | None = None, zoom: int | None = None,
+               max_passes: int | None = None, visible: bool = True) -> int:
+    """Open the interactive viewer on `scene_path`; return the exit status.
+
+    Parameters
+    ----------
+    scene_path : the scene (TOML).
+    width, height : film size in pixels (default: the scene's [film]); the window is the
+        film × `zoom`, and resizing the window resizes the film.
+    script : a file of timed input events (see beamviz/viewer/script.py), replayed through
+        the interactive code paths; without one the viewer runs until closed.
+    save_dir : where S (and the script's screenshot/dump) write; must exist.
+    beams_per_pass : light paths per pass (default: the scene's).
+    zoom : window pixels per film pixel (default: enough for a window ≥ 512 pixels wide).
+    max_passes : stop shooting after this many passes of a view (default: never).
+    visible : False opens a hidden window (the loop, input and saving work the same).
+
+    Returns
+    -------
+    0 after a clean close or quit, 3 when no window with an OpenGL 4.5 context can be
+    opened (the one-line reason is printed), 130 after Ctrl-C.
+
+    Raises
+    ------
+    BeamvizInputError
+        A bad scene, script, size or save folder (the CLI prints it and exits 2).
+    """
+    _check_size(width, "--width")
+    _check_size(height, "--height")
+    for value, flag in ((beams_per_pass, "--beams-per-pass"), (zoom, "--zoom"),
+                        (max_passes, "--max-passes")):
+        if value is not None and value < 1:
+            raise BeamvizInputError(f"{flag} must be ≥ 1, got {value}")
+    save_dir = Path(save_dir)
+    if not save_dir.is_dir():
+        raise BeamvizInputError(f"save folder {save_dir} does not exist")
+    scene = load_scene(scene_path)
+    film = replace(scene.film, width=width or scene.film.width,
+                   height=height or scene.film.height)
+    render = scene.render if beams_per_pass is None else replace(
+        scene.render, beams_per_pass=beams_per_pass)
+    scene = replace(scene, film=film, render=render)
+    events = load_script(script) if script is not None else []
+    try:
+        app = ViewerApp(scene, save_dir=save_dir, events=events, zoom=zoom, visible=visible,
+                        max_passes=max_passes)
+    except GpuUnavailable as err:
+        print(f"beamviz: error: {err}", file=sys.stderr)
+        return EXIT_NO_DISPLAY
+    return app.run()
