@@ -258,6 +258,8 @@ def _render(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
+    print("beamviz: simulated:\n" + "\n".join(
+        f"  {line}" for line in renderer.plan.describe().splitlines()), file=sys.stderr)
     if interrupted:
         print(f"beamviz: interrupted; {args.output} holds {done} passes", file=sys.stderr)
         return stop.exit_code

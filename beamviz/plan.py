@@ -29,12 +29,18 @@ class Plan:
     medium_attenuation: Effect
     heterogeneous_media: Effect
 
+    def stages(self) -> dict[str, Effect]:
+        return dict(self.__dict__)
+
     def describe(self) -> str:
         lines = []
         for name, effect in self.__dict__.items():
             lines.append(f"{name.replace('_', ' '):22s} {'on ' if effect.on else 'off'}  "
                          f"{effect.why}")
         return "\n".join(lines)
+
+
+STAGES = tuple(Plan.__dataclass_fields__)
 
 
 def plan_for(prepared: PreparedScene) -> Plan:

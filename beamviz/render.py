@@ -16,10 +16,11 @@ from typing import Protocol
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.plan import STAGES, plan_for
 from beamviz.progressive import RunningAverage, radius_at
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_CAMERA, pass_rng
-from beamviz.shoot.shooter import shoot_pass
+from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
 
 BB1D_DIMENSION = 1  # blur dimension of the GPU's Beam×Beam 1D estimate
 
@@ -64,9 +65,17 @@ def _fmt(v: float) -> str:
 class Renderer:
     """Progressive rendering of one prepared scene with one backend."""
 
-    def __init__(self, prepared: PreparedScene, backend: Backend) -> None:
+    def __init__(self, prepared: PreparedScene, backend: Backend, *,
+                 force: frozenset[str] = frozenset()) -> None:
+        """`force` names plan stages to run even where the plan turns them off (to check
+        that they change nothing but the time)."""
         self.prepared = prepared
         self.backend = backend
+        self.plan = plan_for(prepared)
+        unknown = force - set(STAGES)
+        if unknown:
+            raise ValueError(f"unknown stage(s) {sorted(unknown)}; stages: {', '.join(STAGES)}")
+        self.shoot = self.plan.photon_beams.on or "photon_beams" in force
         cam = prepared.camera
         self.average = RunningAverage((cam.height, cam.width, 3))
         self.counters = Counters()
@@ -79,7 +88,10 @@ class Renderer:
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
         t0 = time.perf_counter()
-        shot = shoot_pass(self.prepared, pass_index, store_points=self.backend.needs_points)
+        if self.shoot:
+            shot = shoot_pass(self.prepared, pass_index, store_points=self.backend.needs_points)
+        else:  # the plan: nothing in the scene scatters light, so no light paths are traced
+            shot = ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
         t1 = time.perf_counter()
         radius = self.radius(pass_index)
         image = self.backend.render_pass(shot.beams, radius,
@@ -94,6 +106,10 @@ class Renderer:
         c = self.counters
         c.add("Shooter/light paths", shot.paths)
         c.add("Shooter/beams", len(shot.beams))
+        c.add("Shooter/volume photons", len(shot.points))
+        c.add("Beams/drawn", len(shot.beams))
+        c.add("Deep shadow maps/built", 0)  # no heterogeneous media are supported yet
+        c.add("Surface photons/stored", 0)  # surfaces get direct light only
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
         c.add("Time/shoot s", t1 - t0)
         c.add(f"Time/{self.backend.name} s", t2 - t1)
