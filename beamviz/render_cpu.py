@@ -34,12 +34,16 @@ class CameraFrame:
     surface: np.ndarray
 
 
-def trace_camera(prepared: PreparedScene, jitter: tuple[float, float]) -> CameraFrame:
-    """Trace the pixel rays of a pass: media, first surfaces, direct surface light."""
+def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
+                 shade_surfaces: bool = True) -> CameraFrame:
+    """Trace the pixel rays of a pass: media, first surfaces, and (unless another stage
+    shades them) direct surface light."""
     cam = prepared.camera
     directions = cam.pixel_directions(jitter)
     origins = np.broadcast_to(cam.position, directions.shape)
     w = walk(prepared, origins, directions, np.full(len(directions), prepared.camera_medium))
+    if not shade_surfaces:
+        return CameraFrame(directions, w, np.zeros_like(directions))
     hit = np.isfinite(w.end_t)
     end = np.where(hit, w.end_t, 0.0)
     points = cam.position + directions * end[:, None]

@@ -1,9 +1,13 @@
-"""The GPU backend: the CPU traces the pass's camera rays, the GPU rasterizes its beams.
+"""The GPU backend: the CPU traces the pass's camera rays through the media, the GPU draws
+the surfaces and rasterizes the beams.
 
-Per pass: the camera rays' first surfaces, direct surface light and per-pixel optical depth
-are traced on the CPU (the course's hybrid "CPU camera tracing" stage); the beams are
-packed eye-relative and uploaded into a reused instance buffer; the splat pass draws them
-into an RGBA32F target; the target is read back and added to the float64 running sum.
+Per pass: the camera rays' medium boundaries and optical depth are traced on the CPU (the
+course's hybrid "CPU camera tracing" stage) and uploaded per pixel; the surface pass
+rasterizes the surfaces (visible distance, direct light with shadow maps and transmittance
+on both legs); the beams are packed eye-relative into a reused instance buffer and the splat
+pass draws them, occluded by the surface distance, into an RGBA32F target; the targets are
+read back and added to the float64 running sum. Scenes whose surface lighting the GPU cannot
+do (media bounded by meshes, grid media) keep the CPU's surface shading.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from beamviz.beams import BeamBatch, PointBatch
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.render_cpu import trace_camera
@@ -40,6 +45,7 @@ class GpuBackend:
         self.target = PassTarget(self.ctx, cam.width, cam.height)
         self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
         self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=prepared.settings.kernel)
+        self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
@@ -50,26 +56,33 @@ class GpuBackend:
         p = self.prepared
         cam = p.camera
         clock = time.perf_counter
+        gpu_surfaces = self.surface_pass.supported
         t0 = clock()
-        frame = trace_camera(p, jitter)
+        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces)
         t1 = clock()
         self.camera_textures.upload(frame.walk, p.media.sigma_t)
         self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
+        self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)
         self.target.clear()
-        self.beam_pass.execute(self.target, self.camera_textures.surface_distance,
-                               self.camera_textures, cam, radius, jitter, self.near, self.far)
+        self.beam_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
+                               cam, radius, jitter, self.near, self.far)
         self.ctx.finish()
         t3 = clock()
         medium = self.target.read()[..., :3].astype(np.float64)
+        if gpu_surfaces:
+            surface = self.surface_pass.read_radiance()[..., :3].astype(np.float64)
+        else:
+            surface = frame.surface.reshape(cam.height, cam.width, 3)
         t4 = clock()
         for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
                                ("readback", t4 - t3)):
             self.stage_seconds[stage] += seconds
-        return medium + frame.surface.reshape(cam.height, cam.width, 3)
+        return medium + surface
 
     def close(self) -> None:
         self.beam_pass.release()
+        self.surface_pass.release()
         self.camera_textures.release()
         self.target.release()
         if self.owns_context:

@@ -12,9 +12,11 @@
 // is the origin. The distance is the exact ray-plane distance of the pixel ray:
 //   t = dot(n, p) / dot(n, w_c),
 // p the interpolated eye-relative position (any point of the triangle's plane does) and w_c
-// the pixel ray rebuilt like the CPU's. length(p) would be off by the rasterizer's sub-pixel
-// snapping: p is then a point of the plane up to ~1/256 pixel beside the ray, which at a
-// grazing view moves length(p) by ~1e-4 relative; the plane distance does not move.
+// the pixel ray rebuilt like the CPU's, so w_c t lies on the pixel ray whatever point of the
+// plane the rasterizer interpolated. llvmpipe interpolates from the unsnapped float vertices
+// and there length(p) agrees with t to 7e-7; a rasterizer that interpolates from vertices
+// snapped to its sub-pixel grid (1/256 pixel) puts p beside the ray, which at a grazing view
+// (tan of the incidence ~ 4) moves length(p) by an estimated ~1e-4 relative but not t.
 // The depth test compares t / u_depth_range written to gl_FragDepth: linear, so 24-bit depth
 // resolves 6e-8 of the scene's depth range, where the projective depth with the renderer's
 // near plane (1e-4 of the scene) would resolve only millimetres.

@@ -11,11 +11,22 @@ with Embree's float32 hits) with the same jittered pixel rays, then compared:
   map quantises the outline of a shadow to its texels; the bias misses contact shadows).
 
 The tolerances are float32's: the pass computes every term exactly as the CPU does (the
-tessellated sphere included), so away from edges the only differences are rounding.
+tessellated sphere included), so away from edges the only differences are rounding; the
+tests also hold every such pixel, not only their mean, to 1e-3 (measured: <= 3e-5).
+
+Scenes: (a) the bundled spotlight_fog, (b) a point light, a box occluder and a fog box,
+(b') the same under a spot wide enough for a cube map, (c) a directional light with an
+aperture through a sphere of smoke, with a mirror and a glass block casting shadows, (d) a
+quad seen from its back. Every shape lies wholly inside or outside each medium box: the CPU
+(beamviz/scene/prepare.py) gives a whole surface the medium at its centre, so a surface that
+straddles a box boundary is shaded there as if it were all inside, which the pass, tracing
+the boundary itself, does not reproduce.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import dataclasses
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,23 +36,28 @@ import moderngl
 import numpy as np
 import pytest
 
+from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.gpu.passes.surfaces import (
     LIGHT_RECORD_DTYPE,
     MAP_CUBE,
     MAP_ORTHOGRAPHIC,
     MAP_PERSPECTIVE,
+    PLANE_DTYPE,
+    REGION_BOX,
     REGION_POLYTOPE,
     REGION_RECORD_DTYPE,
+    TRIANGLE_RECORD_DTYPE,
     SurfacePass,
     medium_regions,
 )
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures
+from beamviz.raycast import RayEngine
 from beamviz.render_cpu import CameraFrame, trace_camera
 from beamviz.resources import data_folder
 from beamviz.scene.load import load_scene, scene_from_dict
-from beamviz.scene.model import Film, Scene
+from beamviz.scene.model import Camera, Film, Scene, SpotLight
 from beamviz.scene.prepare import PreparedScene, prepare
 from beamviz.tracing import FAR
 
@@ -76,69 +92,153 @@ def point_box_fog() -> Scene:
     a box of fog holding the floor and the box; the light (above the fog) and the wall are
     outside it, so light legs both enter and leave the fog. (Each shape lies wholly inside
     or outside the fog: the CPU gives a whole shape the medium at its centre.)"""
-    return scene_from_dict({
-        "film": _film(),
-        "camera": {"position": [0.4, 1.6, 4.2], "look_at": [0.0, 0.4, 0.0], "fov": 55},
-        "light": [{"type": "point", "position": [0.3, 1.3, 0.2], "power": [40.0, 36.0, 30.0]}],
-        "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.05, 0.1, 0.15],
+    return scene_from_dict(
+        {
+            "film": _film(),
+            "camera": {"position": [0.4, 1.6, 4.2], "look_at": [0.0, 0.4, 0.0], "fov": 55},
+            "light": [{"type": "point", "position": [0.3, 1.3, -0.8], "power": [40.0, 36.0, 30.0]}],
+            "medium": [
+                {
+                    "name": "fog",
+                    "type": "homogeneous",
+                    "sigma_a": [0.05, 0.1, 0.15],
                     "sigma_s": [0.3, 0.3, 0.3],
-                    "box": {"min": [-3.0, -0.1, -2.0], "max": [3.0, 0.9, 3.0]}}],
-        "shape": [
-            {"type": "quad", "center": [0.0, 0.0, 0.5], "normal": [0.0, 1.0, 0.0],
-             "size": [6.0, 5.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
-            {"type": "quad", "center": [0.0, 1.5, -2.2], "normal": [0.0, 0.0, 1.0],
-             "size": [6.0, 3.0], "material": {"type": "diffuse", "albedo": [0.5, 0.6, 0.7]}},
-            {"type": "box", "min": [-0.6, 0.0, -0.4], "max": [-0.1, 0.6, 0.1],
-             "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
-        ],
-    })
+                    "box": {"min": [-3.0, -0.1, -2.0], "max": [3.0, 0.9, 3.0]},
+                }
+            ],
+            "shape": [
+                {
+                    "type": "quad",
+                    "center": [0.0, 0.0, 0.5],
+                    "normal": [0.0, 1.0, 0.0],
+                    "size": [6.0, 5.0],
+                    "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]},
+                },
+                {
+                    "type": "quad",
+                    "center": [0.0, 1.5, -2.2],
+                    "normal": [0.0, 0.0, 1.0],
+                    "size": [6.0, 3.0],
+                    "material": {"type": "diffuse", "albedo": [0.5, 0.6, 0.7]},
+                },
+                {
+                    "type": "box",
+                    "min": [-0.6, 0.0, -0.4],
+                    "max": [-0.1, 0.7, 0.1],
+                    "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]},
+                },
+            ],
+        }
+    )
 
 
 def directional_sphere_medium() -> Scene:
     """A directional light through an aperture, across a sphere of coloured smoke (a NULL
     boundary: invisible, but it attenuates the light legs) onto a floor, with a mirror and a
     glass block in the beam: both cast shadows (any non-NULL surface stops a shadow ray)."""
-    return scene_from_dict({
-        "film": _film(),
-        "camera": {"position": [0.3, 2.4, 2.6], "look_at": [0.2, 0.0, 0.1], "fov": 50},
-        "light": [{"type": "directional", "direction": [0.7, -1.0, 0.3],
-                   "irradiance": [3.0, 3.0, 3.0],
-                   "aperture": {"center": [-1.6, 3.0, -0.8], "radius": 1.3}}],
-        "medium": [{"name": "smoke", "type": "homogeneous", "sigma_a": [0.3, 0.6, 0.9],
-                    "sigma_s": [0.4, 0.4, 0.4]}],
-        "shape": [
-            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0],
-             "size": [5.0, 5.0], "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
-            {"type": "sphere", "center": [-0.3, 1.3, -0.2], "radius": 0.8,
-             "material": {"type": "null"}, "interior": "smoke"},
-            {"type": "quad", "center": [1.1, 0.45, -0.6], "normal": [-1.0, 0.0, 0.3],
-             "size": [0.8, 0.9], "material": {"type": "mirror"}},
-            {"type": "box", "min": [0.3, 0.0, 0.6], "max": [0.6, 0.35, 0.9],
-             "material": {"type": "dielectric", "ior": 1.5}},
-        ],
-    })
+    return scene_from_dict(
+        {
+            "film": _film(),
+            "camera": {"position": [0.3, 2.4, 2.6], "look_at": [0.2, 0.0, 0.1], "fov": 50},
+            "light": [
+                {
+                    "type": "directional",
+                    "direction": [0.7, -1.0, 0.3],
+                    "irradiance": [3.0, 3.0, 3.0],
+                    "aperture": {"center": [-1.6, 3.0, -0.8], "radius": 1.3},
+                }
+            ],
+            "medium": [
+                {
+                    "name": "smoke",
+                    "type": "homogeneous",
+                    "sigma_a": [0.3, 0.6, 0.9],
+                    "sigma_s": [0.4, 0.4, 0.4],
+                }
+            ],
+            "shape": [
+                {
+                    "type": "quad",
+                    "center": [0.0, 0.0, 0.0],
+                    "normal": [0.0, 1.0, 0.0],
+                    "size": [5.0, 5.0],
+                    "material": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]},
+                },
+                {
+                    "type": "sphere",
+                    "center": [-0.3, 1.3, -0.2],
+                    "radius": 0.8,
+                    "material": {"type": "null"},
+                    "interior": "smoke",
+                },
+                {
+                    "type": "quad",
+                    "center": [1.1, 0.45, -0.6],
+                    "normal": [-1.0, 0.0, 0.3],
+                    "size": [0.8, 0.9],
+                    "material": {"type": "mirror"},
+                },
+                {
+                    "type": "box",
+                    "min": [0.3, 0.0, 0.6],
+                    "max": [0.6, 0.35, 0.9],
+                    "material": {"type": "dielectric", "ior": 1.5},
+                },
+            ],
+        }
+    )
 
 
 def quad_back_side() -> Scene:
     """A quad whose normal faces away from the camera, lit on the camera's side by a spot
     (the shading normal must turn toward the viewer) and from behind by a point light
     (which must not light the seen side)."""
-    return scene_from_dict({
-        "film": _film(),
-        "camera": {"position": [0.3, 0.2, 3.0], "look_at": [0.0, 0.0, 0.0], "fov": 45},
-        "light": [
-            {"type": "spot", "position": [0.6, 0.8, 1.5], "direction": [-0.4, -0.5, -1.0],
-             "cone_angle": 35, "power": [20.0, 20.0, 20.0]},
-            {"type": "point", "position": [0.0, 0.0, -1.0], "power": [50.0, 50.0, 50.0]},
-        ],
-        "medium": [{"name": "haze", "type": "homogeneous", "sigma_a": [0.1, 0.1, 0.1],
+    return scene_from_dict(
+        {
+            "film": _film(),
+            "camera": {"position": [0.3, 0.2, 3.0], "look_at": [0.0, 0.0, 0.0], "fov": 45},
+            "light": [
+                {
+                    "type": "spot",
+                    "position": [0.6, 0.8, 1.5],
+                    "direction": [-0.4, -0.5, -1.0],
+                    "cone_angle": 35,
+                    "power": [20.0, 20.0, 20.0],
+                },
+                {"type": "point", "position": [0.0, 0.0, -1.0], "power": [50.0, 50.0, 50.0]},
+            ],
+            "medium": [
+                {
+                    "name": "haze",
+                    "type": "homogeneous",
+                    "sigma_a": [0.1, 0.1, 0.1],
                     "sigma_s": [0.1, 0.2, 0.3],
-                    "box": {"min": [-3.0, -3.0, 0.5], "max": [3.0, 3.0, 2.0]}}],
-        "shape": [
-            {"type": "quad", "center": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, -1.0],
-             "size": [2.0, 1.5], "material": {"type": "diffuse", "albedo": [0.9, 0.5, 0.3]}},
-        ],
-    })
+                    "box": {"min": [-3.0, -3.0, 0.5], "max": [3.0, 3.0, 2.0]},
+                }
+            ],
+            "shape": [
+                {
+                    "type": "quad",
+                    "center": [0.0, 0.0, 0.0],
+                    "normal": [0.0, 0.0, -1.0],
+                    "size": [2.0, 1.5],
+                    "material": {"type": "diffuse", "albedo": [0.9, 0.5, 0.3]},
+                },
+            ],
+        }
+    )
+
+
+def wide_spot_box_fog() -> Scene:
+    """point_box_fog lit by a spot wider than SPOT_CUBE_ANGLE: its map is a cube."""
+    scene = point_box_fog()
+    spot = SpotLight(
+        position=(0.3, 1.3, -0.8),
+        direction=(0.2, -1.0, 0.3),
+        cone_angle=75.0,
+        power=(40.0, 36.0, 30.0),
+    )
+    return dataclasses.replace(scene, lights=(spot,))
 
 
 SCENES = {
@@ -146,6 +246,17 @@ SCENES = {
     "point_box_fog": point_box_fog,
     "directional_sphere_medium": directional_sphere_medium,
     "quad_back_side": quad_back_side,
+    "wide_spot_box_fog": wide_spot_box_fog,
+}
+
+# What each scene must exercise: (shadow map layout per light, region kinds, at least this
+# many shadowed pixels: inside a light's reach and facing it, but blocked).
+EXPECTED = {
+    "spotlight_fog": ((MAP_PERSPECTIVE,), (REGION_BOX,), 30),
+    "point_box_fog": ((MAP_CUBE,), (REGION_BOX,), 100),
+    "directional_sphere_medium": ((MAP_ORTHOGRAPHIC,), (REGION_POLYTOPE,), 50),
+    "quad_back_side": ((MAP_PERSPECTIVE, MAP_CUBE), (REGION_BOX,), 0),
+    "wide_spot_box_fog": ((MAP_CUBE,), (REGION_BOX,), 100),
 }
 
 
@@ -155,6 +266,7 @@ SCENES = {
 
 @dataclasses.dataclass
 class Comparison:
+    name: str
     prepared: PreparedScene
     frame: CameraFrame
     gpu_distance: np.ndarray  # (H, W)
@@ -171,8 +283,8 @@ class Comparison:
         return self.frame.surface.reshape(HEIGHT, WIDTH, 3)
 
 
-def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, scene: Scene) -> Comparison:
-    prepared = prepare(scene)
+def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, name: str) -> Comparison:
+    prepared = prepare(SCENES[name]())
     frame = trace_camera(prepared, JITTER)
     camera_textures = CameraTextures(ctx, WIDTH, HEIGHT)
     surface_pass = SurfacePass(ctx, shaders, prepared)
@@ -180,8 +292,7 @@ def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, scene: Scene) -> 
         assert surface_pass.supported, surface_pass.unsupported_reason
         camera_textures.upload(frame.walk, prepared.media.sigma_t)
         extent = prepared.extent
-        surface_pass.execute(prepared.camera, JITTER, camera_textures, 1e-4 * extent,
-                             1e4 * extent)
+        surface_pass.execute(prepared.camera, JITTER, camera_textures, 1e-4 * extent, 1e4 * extent)
         distance = surface_pass.read_distance().copy()
         radiance = surface_pass.read_radiance().copy()
         modes = tuple(s.mode for s in surface_pass.shadow_maps)
@@ -190,7 +301,7 @@ def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, scene: Scene) -> 
         ctx.detect_framebuffer(0).use()
         surface_pass.release()
         camera_textures.release()
-    return Comparison(prepared, frame, distance, radiance, modes, kinds)
+    return Comparison(name, prepared, frame, distance, radiance, modes, kinds)
 
 
 def _neighbours_differ(mask_or_values: np.ndarray, differ) -> np.ndarray:
@@ -224,17 +335,26 @@ def silhouette_pixels(cpu_distance: np.ndarray) -> np.ndarray:
     return _neighbours_differ(cpu_distance, jump)
 
 
-def lit_by_light(prepared: PreparedScene, frame: CameraFrame) -> np.ndarray:
-    """(H, W, L) bool: the CPU's direct light from light l reaches the pixel's surface."""
+def lit_by_light(
+    prepared: PreparedScene, frame: CameraFrame, *, shadows: bool = True
+) -> np.ndarray:
+    """(H, W, L) bool: the CPU's direct light from light l reaches the pixel's surface
+    (with shadows=False: would reach it if nothing blocked the shadow rays)."""
+    if not shadows:
+        prepared = dataclasses.replace(prepared, engine=RayEngine(np.zeros((0, 3, 3))))
     cam = prepared.camera
     w = frame.walk
     end = np.where(np.isfinite(w.end_t), w.end_t, 0.0)
     points = cam.position + frame.directions * end[:, None]
     masks = []
     for li in range(prepared.lights.count):
-        one = dataclasses.replace(prepared.lights, **{
-            f.name: getattr(prepared.lights, f.name)[li:li + 1]
-            for f in dataclasses.fields(prepared.lights)})
+        one = dataclasses.replace(
+            prepared.lights,
+            **{
+                f.name: getattr(prepared.lights, f.name)[li : li + 1]
+                for f in dataclasses.fields(prepared.lights)
+            },
+        )
         single = dataclasses.replace(prepared, lights=one)
         radiance = direct_radiance(single, points, w.end_triangle, frame.directions)
         masks.append(radiance.max(axis=1) > 0)
@@ -291,24 +411,25 @@ def measure(c: Comparison) -> Metrics:
 
 
 @pytest.fixture(scope="module", params=sorted(SCENES))
-def comparison(request: pytest.FixtureRequest, gl_ctx: moderngl.Context,
-               shaders: ShaderLibrary) -> Iterator[Comparison]:
+def comparison(
+    request: pytest.FixtureRequest, gl_ctx: moderngl.Context, shaders: ShaderLibrary
+) -> Iterator[Comparison]:
     before = gl_ctx.error
     assert before == "GL_NO_ERROR", before
-    result = render_both(gl_ctx, shaders, SCENES[request.param]())
+    result = render_both(gl_ctx, shaders, request.param)
     assert gl_ctx.error == "GL_NO_ERROR"
     yield result
 
 
 def test_scene_exercises_what_it_is_for(comparison: Comparison, gpu_ctx: moderngl.Context) -> None:
-    name = comparison.prepared.scene.source
-    lights = comparison.prepared.lights
-    modes = comparison.shadow_modes
-    assert len(modes) == lights.count
-    expected = {0: MAP_CUBE, 1: MAP_PERSPECTIVE, 2: MAP_ORTHOGRAPHIC}
-    assert modes == tuple(expected[int(k)] for k in lights.kind), name
-    m = measure(comparison)
-    assert m.lit > 200, f"{name}: only {m.lit} lit pixels; the scene tests too little"
+    modes, kinds, min_shadowed = EXPECTED[comparison.name]
+    assert comparison.shadow_modes == modes
+    assert comparison.region_kinds == kinds
+    lit = lit_by_light(comparison.prepared, comparison.frame)
+    reach = lit_by_light(comparison.prepared, comparison.frame, shadows=False)
+    shadowed = int(np.sum(reach & ~lit))
+    assert shadowed >= min_shadowed
+    assert np.sum(comparison.cpu_radiance.max(axis=2) > 0) > 200, "too few lit pixels"
 
 
 def test_distance_matches_cpu(comparison: Comparison, gpu_ctx: moderngl.Context) -> None:
@@ -321,10 +442,12 @@ def test_radiance_matches_cpu(comparison: Comparison, gpu_ctx: moderngl.Context)
     m = measure(comparison)
     assert m.lit_within >= LIT_FRACTION, m
     assert m.interior_mean_rel < RADIANCE_RTOL, m
+    assert m.interior_max_rel < RADIANCE_RTOL, m
 
 
-def test_radiance_alpha_marks_seen_surfaces(comparison: Comparison,
-                                            gpu_ctx: moderngl.Context) -> None:
+def test_radiance_alpha_marks_seen_surfaces(
+    comparison: Comparison, gpu_ctx: moderngl.Context
+) -> None:
     alpha = comparison.gpu_radiance[..., 3]
     seen = comparison.gpu_distance < 0.5 * FAR
     assert np.array_equal(alpha == 1.0, seen)
@@ -375,20 +498,30 @@ def mesh_medium_scene(tmp_path: Path) -> Scene:
         "film": {"width": 16, "height": 12},
         "camera": {"position": [0.3, 0.3, 3.0], "look_at": [0.3, 0.3, 0.0]},
         "light": [{"type": "point", "position": [0.0, 2.0, 1.0], "power": [1.0, 1.0, 1.0]}],
-        "medium": [{"name": "ink", "type": "homogeneous", "sigma_a": [1.0, 1.0, 1.0],
-                    "sigma_s": [0.0, 0.0, 0.0]}],
+        "medium": [
+            {
+                "name": "ink",
+                "type": "homogeneous",
+                "sigma_a": [1.0, 1.0, 1.0],
+                "sigma_s": [0.0, 0.0, 0.0],
+            }
+        ],
         "shape": [
-            {"type": "quad", "center": [0.0, -0.5, 0.0], "normal": [0.0, 1.0, 0.0],
-             "size": [4.0, 4.0]},
-            {"type": "mesh", "file": "tetra.obj", "material": {"type": "null"},
-             "interior": "ink"},
+            {
+                "type": "quad",
+                "center": [0.0, -0.5, 0.0],
+                "normal": [0.0, 1.0, 0.0],
+                "size": [4.0, 4.0],
+            },
+            {"type": "mesh", "file": "tetra.obj", "material": {"type": "null"}, "interior": "ink"},
         ],
     }
     return scene_from_dict(data, base_dir=tmp_path)
 
 
-def test_mesh_bounded_medium_is_unsupported(gpu_ctx: moderngl.Context, shaders: ShaderLibrary,
-                                            tmp_path: Path) -> None:
+def test_mesh_bounded_medium_is_unsupported(
+    gpu_ctx: moderngl.Context, shaders: ShaderLibrary, tmp_path: Path
+) -> None:
     prepared = prepare(mesh_medium_scene(tmp_path))
     surface_pass = SurfacePass(gpu_ctx, shaders, prepared, shadow_resolution=64)
     try:
@@ -411,30 +544,118 @@ def test_mesh_bounded_medium_is_unsupported(gpu_ctx: moderngl.Context, shaders: 
         surface_pass.release()
 
 
+def test_heterogeneous_medium_is_unsupported() -> None:
+    prepared = prepare(point_box_fog())
+    if not hasattr(prepared.media, "heterogeneous"):
+        pytest.skip("this scene model has no heterogeneous media")
+    media = dataclasses.replace(prepared.media, heterogeneous=np.ones(prepared.media.count, bool))
+    regions, reason = medium_regions(dataclasses.replace(prepared, media=media))
+    assert regions == ()
+    assert reason is not None and "heterogeneous" in reason and "'fog'" in reason
+
+
 def test_opaque_mesh_with_camera_outside_is_supported(tmp_path: Path) -> None:
     (tmp_path / "tetra.obj").write_text(TETRA_OBJ)
-    scene = scene_from_dict({
-        "camera": {"position": [0.3, 0.3, 3.0], "look_at": [0.3, 0.3, 0.0]},
-        "light": [{"type": "point", "position": [0.0, 2.0, 1.0], "power": [1.0, 1.0, 1.0]}],
-        "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.1, 0.1, 0.1],
+    scene = scene_from_dict(
+        {
+            "camera": {"position": [0.3, 0.3, 3.0], "look_at": [0.3, 0.3, 0.0]},
+            "light": [{"type": "point", "position": [0.0, 2.0, 1.0], "power": [1.0, 1.0, 1.0]}],
+            "medium": [
+                {
+                    "name": "fog",
+                    "type": "homogeneous",
+                    "sigma_a": [0.1, 0.1, 0.1],
                     "sigma_s": [0.1, 0.1, 0.1],
-                    "box": {"min": [-2.0, -2.0, -2.0], "max": [2.0, 2.0, 2.0]}}],
-        "shape": [{"type": "mesh", "file": "tetra.obj"}],
-    }, base_dir=tmp_path)
+                    "box": {"min": [-2.0, -2.0, -2.0], "max": [2.0, 2.0, 2.0]},
+                }
+            ],
+            "shape": [{"type": "mesh", "file": "tetra.obj"}],
+        },
+        base_dir=tmp_path,
+    )
     regions, reason = medium_regions(prepare(scene))
     assert reason is None
     assert [r.label for r in regions] == ["medium[0].box"]
 
 
-def test_block_layouts_match_the_driver(gpu_ctx: moderngl.Context,
-                                        shaders: ShaderLibrary) -> None:
+def test_camera_moved_after_construction(gpu_ctx: moderngl.Context, shaders: ShaderLibrary) -> None:
+    # The pass re-uploads its eye-relative positions when execute() gets another eye; the
+    # light-relative shadow maps stay as built.
+    prepared = prepare(point_box_fog())
+    surface_pass = SurfacePass(gpu_ctx, shaders, prepared, shadow_resolution=1024)
+    camera_textures = CameraTextures(gpu_ctx, WIDTH, HEIGHT)
+    try:
+        moved = PinholeCamera.from_scene(
+            Camera(position=(-1.5, 2.0, 3.5), look_at=(0.2, 0.2, -0.5), fov=50.0),
+            prepared.scene.film,
+        )
+        for camera, jitter in ((prepared.camera, (0.0, 0.0)), (moved, (-0.4, 0.1))):
+            scene_view = dataclasses.replace(prepared, camera=camera)
+            frame = trace_camera(scene_view, jitter)
+            camera_textures.upload(frame.walk, prepared.media.sigma_t)
+            surface_pass.execute(camera, jitter, camera_textures, 1e-3, 1e3)
+            c = Comparison(
+                "moved",
+                scene_view,
+                frame,
+                surface_pass.read_distance().copy(),
+                surface_pass.read_radiance().copy(),
+                (),
+                (),
+            )
+            m = measure(c)
+            assert m.hit_mismatch == 0 and m.distance_max_rel < DISTANCE_RTOL, m
+            assert m.lit_within >= LIT_FRACTION and m.interior_mean_rel < RADIANCE_RTOL, m
+    finally:
+        camera_textures.release()
+        surface_pass.release()
+
+
+# GL enums of the program interface query (GL 4.3), for the layout checks below.
+_GL_UNIFORM, _GL_BUFFER_VARIABLE = 0x92E1, 0x92E5
+_GL_OFFSET, _GL_ARRAY_STRIDE, _GL_TOP_LEVEL_ARRAY_STRIDE = 0x92FC, 0x92FE, 0x930D
+_GL_INVALID_INDEX = 0xFFFFFFFF
+
+
+def _resource(gl: ctypes.CDLL, program: int, interface: int, name: str, prop: int) -> int | None:
+    index = gl.glGetProgramResourceIndex(program, interface, name.encode())
+    if index == _GL_INVALID_INDEX:
+        return None
+    props = (ctypes.c_uint * 1)(prop)
+    out = (ctypes.c_int * 1)()
+    gl.glGetProgramResourceiv(program, interface, index, 1, props, 1, None, out)
+    return int(out[0])
+
+
+def test_block_layouts_match_the_driver(gpu_ctx: moderngl.Context, shaders: ShaderLibrary) -> None:
+    # STYLE.md rule 4: every numpy record dtype equals the driver's block layout.
     prepared = prepare(directional_sphere_medium())
     surface_pass = SurfacePass(gpu_ctx, shaders, prepared, shadow_resolution=64)
     try:
         program = surface_pass.shade_program
-        lights = max(prepared.lights.count, 1)
-        assert program["LightBlock"].size == lights * LIGHT_RECORD_DTYPE.itemsize
-        assert program["RegionBlock"].size == len(surface_pass.regions) * \
-            REGION_RECORD_DTYPE.itemsize
+        assert program["LightBlock"].size == prepared.lights.count * LIGHT_RECORD_DTYPE.itemsize
+        assert (
+            program["RegionBlock"].size == len(surface_pass.regions) * REGION_RECORD_DTYPE.itemsize
+        )
+        try:
+            gl = ctypes.CDLL(ctypes.util.find_library("OpenGL") or "libOpenGL.so.0")
+        except OSError:
+            pytest.skip("no libOpenGL to query member offsets with")
+        gl.glGetProgramResourceIndex.restype = ctypes.c_uint
+        checks = [
+            (_GL_UNIFORM, "lights[0]", LIGHT_RECORD_DTYPE),
+            (_GL_UNIFORM, "regions[0]", REGION_RECORD_DTYPE),
+            (_GL_BUFFER_VARIABLE, "triangles[0]", TRIANGLE_RECORD_DTYPE),
+        ]
+        for interface, prefix, dtype in checks:
+            for field in dtype.names:
+                offset = _resource(gl, program.glo, interface, f"{prefix}.{field}", _GL_OFFSET)
+                assert offset == dtype.fields[field][1], (prefix, field, offset)
+        stride = _resource(
+            gl, program.glo, _GL_BUFFER_VARIABLE, "triangles[0].normal", _GL_TOP_LEVEL_ARRAY_STRIDE
+        )
+        assert stride == TRIANGLE_RECORD_DTYPE.itemsize
+        stride = _resource(gl, program.glo, _GL_BUFFER_VARIABLE, "planes[0]", _GL_ARRAY_STRIDE)
+        assert stride == PLANE_DTYPE.itemsize
     finally:
         surface_pass.release()

@@ -73,33 +73,72 @@ __all__ = [
 # layout requires; the bindings, units and codes reach GLSL as defines (see `_defines`).
 
 #: passes/surface_common.glsl TriangleRecord, std430 (SSBO TriangleBlock).
-TRIANGLE_RECORD_DTYPE = np.dtype({
-    "names": ["normal", "kind", "albedo"],
-    "formats": [(np.float32, 3), np.int32, (np.float32, 3)],
-    "offsets": [0, 12, 16],
-    "itemsize": 32,
-})
+TRIANGLE_RECORD_DTYPE = np.dtype(
+    {
+        "names": ["normal", "kind", "albedo"],
+        "formats": [(np.float32, 3), np.int32, (np.float32, 3)],
+        "offsets": [0, 12, 16],
+        "itemsize": 32,
+    }
+)
 
 #: passes/shadow_lookup.glsl LightRecord, std140 (uniform block LightBlock).
-LIGHT_RECORD_DTYPE = np.dtype({
-    "names": ["position", "kind", "direction", "cos_max", "intensity", "aperture_radius",
-              "map_right", "map_scale", "map_up", "texel_a", "map_back", "texel_b",
-              "map_mode", "map_resolution"],
-    "formats": [(np.float32, 3), np.int32, (np.float32, 3), np.float32, (np.float32, 3),
-                np.float32, (np.float32, 3), np.float32, (np.float32, 3), np.float32,
-                (np.float32, 3), np.float32, np.int32, np.int32],
-    "offsets": [0, 12, 16, 28, 32, 44, 48, 60, 64, 76, 80, 92, 96, 100],
-    "itemsize": 112,
-})
+LIGHT_RECORD_DTYPE = np.dtype(
+    {
+        "names": [
+            "position",
+            "kind",
+            "direction",
+            "cos_max",
+            "intensity",
+            "aperture_radius",
+            "map_right",
+            "map_scale",
+            "map_up",
+            "texel_a",
+            "map_back",
+            "texel_b",
+            "map_mode",
+            "map_resolution",
+        ],
+        "formats": [
+            (np.float32, 3),
+            np.int32,
+            (np.float32, 3),
+            np.float32,
+            (np.float32, 3),
+            np.float32,
+            (np.float32, 3),
+            np.float32,
+            (np.float32, 3),
+            np.float32,
+            (np.float32, 3),
+            np.float32,
+            np.int32,
+            np.int32,
+        ],
+        "offsets": [0, 12, 16, 28, 32, 44, 48, 60, 64, 76, 80, 92, 96, 100],
+        "itemsize": 112,
+    }
+)
 
 #: passes/surface_media.glsl RegionRecord, std140 (uniform block RegionBlock).
-REGION_RECORD_DTYPE = np.dtype({
-    "names": ["lo", "kind", "hi", "radius", "sigma_t", "plane_first", "plane_count"],
-    "formats": [(np.float32, 3), np.int32, (np.float32, 3), np.float32, (np.float32, 3),
-                np.int32, np.int32],
-    "offsets": [0, 12, 16, 28, 32, 44, 48],
-    "itemsize": 64,
-})
+REGION_RECORD_DTYPE = np.dtype(
+    {
+        "names": ["lo", "kind", "hi", "radius", "sigma_t", "plane_first", "plane_count"],
+        "formats": [
+            (np.float32, 3),
+            np.int32,
+            (np.float32, 3),
+            np.float32,
+            (np.float32, 3),
+            np.int32,
+            np.int32,
+        ],
+        "offsets": [0, 12, 16, 28, 32, 44, 48],
+        "itemsize": 64,
+    }
+)
 
 #: passes/surface_media.glsl planes[], std430 vec4 (SSBO PlaneBlock).
 PLANE_DTYPE = np.dtype([("normal", np.float32, 3), ("offset", np.float32)])
@@ -214,8 +253,9 @@ class MediumRegion:
     label: str
 
 
-def _polytope(tris: np.ndarray, normals: np.ndarray, center: np.ndarray,
-              label: str) -> tuple[np.ndarray, float] | str:
+def _polytope(
+    tris: np.ndarray, normals: np.ndarray, center: np.ndarray, label: str
+) -> tuple[np.ndarray, float] | str:
     """Planes (P, 4) and a bounding radius of the convex solid bounded by `tris`, or why the
     triangles are not one."""
     rel = tris - center
@@ -250,12 +290,12 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
 
     Every surface whose two sides hold media of different σt bounds a region. Boundaries of
     NULL material (medium boxes, a sphere of fog) are crossed by light legs, so they must be
-    modelled: boxes and spheres (convex polytopes) can be, meshes cannot (the reason says so).
-    Opaque boundaries (diffuse, mirror, dielectric) stop every leg that would cross them
-    (the shadow test), so with the camera outside them no seen point lies inside and they add
-    nothing: they are dropped. With the camera inside one they are modelled like the rest.
-    The camera is the prepared scene's; a pass whose camera moves into an opaque closed shape
-    later keeps the regions chosen here.
+    modelled: boxes and spheres (convex polytopes) can be; meshes and heterogeneous (grid)
+    media cannot, and the reason says so. Opaque boundaries (diffuse, mirror, dielectric)
+    stop every leg that would cross them (the shadow test), so with the camera outside them
+    no seen point lies inside and they add nothing: they are dropped. With the camera inside
+    one they are modelled like the rest. The camera is the prepared scene's; a pass whose
+    camera moves into an opaque closed shape later keeps the regions chosen here.
 
     Returns
     -------
@@ -264,27 +304,33 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
     """
     scene = prepared.scene
     surfaces = prepared.surfaces
-    sigma = np.concatenate([prepared.media.sigma_t, np.zeros((1, 3))])  # index -1: vacuum
+    media = prepared.media
+    sigma = np.concatenate([media.sigma_t, np.zeros((1, 3))])  # index -1: vacuum
+    # Grid media (where the scene model has them) vary inside their box: no chord formula.
+    hetero = np.append(
+        np.asarray(getattr(media, "heterogeneous", np.zeros(media.count, bool)), bool), False
+    )
     eye = prepared.camera.position
     regions: list[MediumRegion] = []
     for s, label in enumerate(surfaces.labels):
-        diff = sigma[surfaces.back_medium[s]] - sigma[surfaces.front_medium[s]]
-        if not np.any(diff != 0):
+        back, front = surfaces.back_medium[s], surfaces.front_medium[s]
+        diff = sigma[back] - sigma[front]
+        varying = bool(hetero[back] or hetero[front])
+        if not varying and not np.any(diff != 0):
             continue
         mask = prepared.triangle_surface == s
         tris, normals = prepared.triangles[mask], prepared.triangle_normal[mask]
         match = _LABEL_RE.match(label)
         assert match is not None, f"unexpected surface label {label!r}"
         index = int(match.group(2))
-        opaque = surfaces.kind[s] != NULL
         if match.group(1) == "medium":
-            geometry: m.Geometry | m.AABB | None = scene.media[index].box
+            geometry: object = scene.media[index].box
         else:
             geometry = scene.shapes[index].geometry
+        region: MediumRegion | str
         if isinstance(geometry, m.AABB | m.BoxShape):
             lo, hi = np.asarray(geometry.min, float), np.asarray(geometry.max, float)
-            if opaque and not np.all((eye > lo) & (eye < hi)):
-                continue
+            camera_inside = bool(np.all((eye > lo) & (eye < hi)))
             region = MediumRegion(REGION_BOX, lo, hi, 0.0, diff, np.zeros((0, 4)), label)
         elif isinstance(geometry, m.Sphere):
             center = np.asarray(geometry.center, float)
@@ -292,24 +338,44 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
             if isinstance(poly, str):
                 return (), poly
             planes, radius = poly
-            if opaque and np.any(planes[:, :3] @ (eye - center) > planes[:, 3]):
-                continue
+            camera_inside = not np.any(planes[:, :3] @ (eye - center) > planes[:, 3])
             region = MediumRegion(REGION_POLYTOPE, center, center, radius, diff, planes, label)
         else:
-            if opaque and not _inside_mesh(tris, eye):
-                continue
-            names = prepared.media.names
-            inside = surfaces.back_medium[s]
-            what = f"medium {names[inside]!r}" if inside >= 0 else "a medium"
-            return (), (f"{what} is bounded by the mesh of {label}: light-leg transmittance "
-                        "through a mesh boundary has no analytic form on the GPU")
+            camera_inside = _inside_mesh(tris, eye)
+            region = (
+                f"{_side_names(prepared, s)} bounded by the mesh of {label}: light-leg "
+                "transmittance through a mesh boundary has no analytic form on the GPU"
+            )
+        if surfaces.kind[s] != NULL and not camera_inside:
+            continue  # opaque, and the camera outside it: no visible leg crosses it
+        if varying:
+            return (), (
+                f"{_side_names(prepared, s)} bounded by {label}, and a heterogeneous "
+                "medium has no analytic light-leg transmittance on the GPU"
+            )
+        if isinstance(region, str):
+            return (), region
         regions.append(region)
     if len(regions) > MAX_MEDIUM_REGIONS:
         raise ValueError(
             f"{prepared.scene.source}: {len(regions)} medium boundaries "
             f"({', '.join(r.label for r in regions)}) exceed the surface pass's cap of "
-            f"{MAX_MEDIUM_REGIONS}; render with the CPU surface shading or merge media")
+            f"{MAX_MEDIUM_REGIONS}; render with the CPU surface shading or merge media"
+        )
     return tuple(regions), None
+
+
+def _side_names(prepared: PreparedScene, surface: int) -> str:
+    """What lies on each side of a surface, for messages, e.g.
+    "medium 'fog' (inside) and vacuum (outside) are"."""
+    names = prepared.media.names
+
+    def name(i: int) -> str:
+        return f"medium {names[i]!r}" if i >= 0 else "vacuum"
+
+    inside = name(int(prepared.surfaces.back_medium[surface]))
+    outside = name(int(prepared.surfaces.front_medium[surface]))
+    return f"{inside} (inside) and {outside} (outside) are"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -348,13 +414,20 @@ class ShadowMap:
 
 
 def _corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
 
 
-def _build_shadow_map(ctx: moderngl.Context, program: moderngl.Program,
-                      prepared: PreparedScene, light: int, triangles: np.ndarray,
-                      resolution: int, max_texture: int) -> ShadowMap:
+def _build_shadow_map(
+    ctx: moderngl.Context,
+    program: moderngl.Program,
+    prepared: PreparedScene,
+    light: int,
+    triangles: np.ndarray,
+    resolution: int,
+    max_texture: int,
+) -> ShadowMap:
     """Render light `light`'s map of `triangles` (T, 3, 3) float64 (see ShadowMap)."""
     lights = prepared.lights
     kind = int(lights.kind[light])
@@ -462,11 +535,19 @@ class SurfacePass:
     regions : tuple of MediumRegion used for light-leg transmittance.
     """
 
-    def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, prepared: PreparedScene,
-                 *, shadow_resolution: int = 2048) -> None:
+    def __init__(
+        self,
+        ctx: moderngl.Context,
+        shaders: ShaderLibrary,
+        prepared: PreparedScene,
+        *,
+        shadow_resolution: int = 2048,
+    ) -> None:
         if prepared.lights.count > MAX_LIGHTS:
-            raise ValueError(f"{prepared.scene.source}: {prepared.lights.count} lights exceed "
-                             f"the surface pass's cap of {MAX_LIGHTS}")
+            raise ValueError(
+                f"{prepared.scene.source}: {prepared.lights.count} lights exceed "
+                f"the surface pass's cap of {MAX_LIGHTS}"
+            )
         if shadow_resolution < 1:
             raise ValueError(f"shadow_resolution must be >= 1, got {shadow_resolution}")
         self.ctx = ctx
@@ -477,8 +558,10 @@ class SurfacePass:
         visible = prepared.surfaces.kind[prepared.triangle_surface] != NULL
         self.triangles = prepared.triangles[visible]  # (T, 3, 3) float64, world
         if len(self.triangles) >= 2**24:
-            raise ValueError(f"{len(self.triangles)} triangles: the triangle index target "
-                             "holds exact indices only below 2^24")
+            raise ValueError(
+                f"{len(self.triangles)} triangles: the triangle index target "
+                "holds exact indices only below 2^24"
+            )
         self.triangle_count = len(self.triangles)
         surface = prepared.triangle_surface[visible]
         records = np.zeros(max(self.triangle_count, 1), TRIANGLE_RECORD_DTYPE)
@@ -512,8 +595,9 @@ class SurfacePass:
         defines = self._defines()
         self.visibility_program = shaders.program(ctx, "passes/surfaces.glsl", defines)
         self.shade_program = shaders.program(ctx, "passes/surface_shade.glsl", defines)
-        self.shadow_program = shaders.program(ctx, "passes/shadow_depth.glsl",
-                                              {"POSITION_LOCATION": POSITION_LOCATION})
+        self.shadow_program = shaders.program(
+            ctx, "passes/shadow_depth.glsl", {"POSITION_LOCATION": POSITION_LOCATION}
+        )
 
         # Film-sized targets: the visibility pass writes distance and triangle index.
         width, height = self.size
@@ -524,17 +608,18 @@ class SurfacePass:
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._depth = ctx.depth_renderbuffer((width, height))
         self.visibility_fbo = ctx.framebuffer(
-            color_attachments=[self.distance, self.triangle_index], depth_attachment=self._depth)
+            color_attachments=[self.distance, self.triangle_index], depth_attachment=self._depth
+        )
         self.radiance_fbo = ctx.framebuffer(color_attachments=[self.radiance])
 
         self._eye: np.ndarray | None = None
         self.positions: moderngl.Buffer | None = None
         self.visibility_vao: moderngl.VertexArray | None = None
         self.shade_vao = ctx.vertex_array(self.shade_program, [])
-        self.light_block = ctx.buffer(reserve=max(prepared.lights.count, 1)
-                                      * LIGHT_RECORD_DTYPE.itemsize)
-        self.region_block = ctx.buffer(reserve=max(len(regions), 1)
-                                       * REGION_RECORD_DTYPE.itemsize)
+        self.light_block = ctx.buffer(
+            reserve=max(prepared.lights.count, 1) * LIGHT_RECORD_DTYPE.itemsize
+        )
+        self.region_block = ctx.buffer(reserve=max(len(regions), 1) * REGION_RECORD_DTYPE.itemsize)
         self._upload_positions(cam.position)
 
         # Shadow maps, once: the scene and its lights do not move.
@@ -542,9 +627,17 @@ class SurfacePass:
         if self.supported:
             max_texture = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
             self.shadow_maps = tuple(
-                _build_shadow_map(ctx, self.shadow_program, prepared, i, self.triangles,
-                                  shadow_resolution, max_texture)
-                for i in range(prepared.lights.count))
+                _build_shadow_map(
+                    ctx,
+                    self.shadow_program,
+                    prepared,
+                    i,
+                    self.triangles,
+                    shadow_resolution,
+                    max_texture,
+                )
+                for i in range(prepared.lights.count)
+            )
 
     def _defines(self) -> dict[str, DefineValue]:
         return {
@@ -558,13 +651,18 @@ class SurfacePass:
             "SHADOW_UNIT": SHADOW_UNIT,
             "LIGHT_COUNT": max(self.prepared.lights.count, 1),
             "REGION_COUNT": len(self.regions),
-            "KIND_NULL": NULL, "KIND_DIFFUSE": DIFFUSE, "KIND_MIRROR": MIRROR,
+            "KIND_NULL": NULL,
+            "KIND_DIFFUSE": DIFFUSE,
+            "KIND_MIRROR": MIRROR,
             "KIND_DIELECTRIC": DIELECTRIC,
-            "LIGHT_POINT": LIGHT_POINT, "LIGHT_SPOT": LIGHT_SPOT,
+            "LIGHT_POINT": LIGHT_POINT,
+            "LIGHT_SPOT": LIGHT_SPOT,
             "LIGHT_DIRECTIONAL": LIGHT_DIRECTIONAL,
-            "MAP_PERSPECTIVE": MAP_PERSPECTIVE, "MAP_CUBE": MAP_CUBE,
+            "MAP_PERSPECTIVE": MAP_PERSPECTIVE,
+            "MAP_CUBE": MAP_CUBE,
             "MAP_ORTHOGRAPHIC": MAP_ORTHOGRAPHIC,
-            "REGION_BOX": REGION_BOX, "REGION_POLYTOPE": REGION_POLYTOPE,
+            "REGION_BOX": REGION_BOX,
+            "REGION_POLYTOPE": REGION_POLYTOPE,
         }
 
     def _upload_positions(self, eye: np.ndarray) -> None:
@@ -581,7 +679,8 @@ class SurfacePass:
             rel = np.ascontiguousarray((self.triangles - eye).reshape(-1, 3), np.float32)
             self.positions = self.ctx.buffer(rel.tobytes())
             self.visibility_vao = self.ctx.vertex_array(
-                self.visibility_program, [(self.positions, "3f", "in_position")])
+                self.visibility_program, [(self.positions, "3f", "in_position")]
+            )
         self._eye = eye.copy()
 
     def _light_records(self, eye: np.ndarray) -> np.ndarray:
@@ -606,7 +705,8 @@ class SurfacePass:
     def _region_records(self, eye: np.ndarray) -> np.ndarray:
         rec = np.zeros(max(len(self.regions), 1), REGION_RECORD_DTYPE)
         for i, (region, (first, count)) in enumerate(
-                zip(self.regions, self._plane_ranges, strict=True)):
+            zip(self.regions, self._plane_ranges, strict=True)
+        ):
             rec["lo"][i] = region.lo - eye
             rec["hi"][i] = region.hi - eye
             rec["kind"][i] = region.kind
@@ -616,8 +716,9 @@ class SurfacePass:
             rec["plane_count"][i] = count
         return rec
 
-    def _set_pixel_rays(self, program: moderngl.Program, camera: PinholeCamera,
-                        jitter: tuple[float, float]) -> None:
+    def _set_pixel_rays(
+        self, program: moderngl.Program, camera: PinholeCamera, jitter: tuple[float, float]
+    ) -> None:
         # The same pixel rays as camera.pixel_directions (and passes/beams.glsl).
         _set(program, "u_forward", tuple(camera.forward))
         _set(program, "u_right_scaled", tuple(camera.right * camera.tan_half_fov * camera.aspect))
@@ -625,8 +726,14 @@ class SurfacePass:
         _set(program, "u_jitter", tuple(jitter))
         _set(program, "u_size", (float(camera.width), float(camera.height)))
 
-    def execute(self, camera: PinholeCamera, jitter: tuple[float, float],
-                camera_textures: CameraTextures, near: float, far: float) -> None:
+    def execute(
+        self,
+        camera: PinholeCamera,
+        jitter: tuple[float, float],
+        camera_textures: CameraTextures,
+        near: float,
+        far: float,
+    ) -> None:
         """Render `distance` and `radiance` for this pass's pixel rays.
 
         camera_textures must hold this pass's camera optical-depth layers (uploaded from the
@@ -639,8 +746,9 @@ class SurfacePass:
 
         # Visibility: depth-tested, two-sided, linear depth (see passes/surfaces.glsl).
         vis = self.visibility_program
-        vis["u_camera_to_clip"].write(mat4_bytes(
-            camera.world_to_clip_camera_relative(near, far, jitter)))
+        vis["u_camera_to_clip"].write(
+            mat4_bytes(camera.world_to_clip_camera_relative(near, far, jitter))
+        )
         depth_range = float(np.linalg.norm(self._geometry_corners - eye, axis=1).max())
         vis["u_depth_range"].value = depth_range * 1.01 + 1e-6 * max(self.prepared.extent, 1e-6)
         self._set_pixel_rays(vis, camera, jitter)
@@ -700,10 +808,21 @@ class SurfacePass:
         for smap in self.shadow_maps:
             smap.release()
         self.shadow_maps = ()
-        for obj in (self.visibility_vao, self.positions, self.shade_vao, self.visibility_fbo,
-                    self.radiance_fbo, self._depth, self.distance, self.triangle_index,
-                    self.radiance, self.triangle_records, self.planes, self.light_block,
-                    self.region_block):
+        for obj in (
+            self.visibility_vao,
+            self.positions,
+            self.shade_vao,
+            self.visibility_fbo,
+            self.radiance_fbo,
+            self._depth,
+            self.distance,
+            self.triangle_index,
+            self.radiance,
+            self.triangle_records,
+            self.planes,
+            self.light_block,
+            self.region_block,
+        ):
             if obj is not None:
                 obj.release()
         self.visibility_vao = self.positions = None
