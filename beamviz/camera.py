@@ -54,13 +54,17 @@ class PinholeCamera:
         `jitter` is the sub-pixel offset (dx, dy) in pixels, each in [-0.5, 0.5); dy > 0
         moves the sample down the image.
         """
-        j = np.arange(self.width) + 0.5 + jitter[0]
-        i = np.arange(self.height) + 0.5 + jitter[1]
-        x = (2.0 * j / self.width - 1.0) * self.tan_half_fov * self.aspect
-        y = (1.0 - 2.0 * i / self.height) * self.tan_half_fov
-        xx, yy = np.meshgrid(x, y)
-        d = (self.forward[None, :] + xx.reshape(-1, 1) * self.right[None, :]
-             + yy.reshape(-1, 1) * self.up[None, :])
+        jj, ii = np.meshgrid(np.arange(self.width) + 0.5 + jitter[0],
+                             np.arange(self.height) + 0.5 + jitter[1])
+        return self.directions_at(jj.ravel(), ii.ravel())
+
+    def directions_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Unit directions (N, 3) through continuous image points: x in pixels from the left
+        edge, y in pixels from the top edge."""
+        sx = (2.0 * x / self.width - 1.0) * self.tan_half_fov * self.aspect
+        sy = (1.0 - 2.0 * y / self.height) * self.tan_half_fov
+        d = (self.forward[None, :] + sx[:, None] * self.right[None, :]
+             + sy[:, None] * self.up[None, :])
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
     def world_to_view(self) -> np.ndarray:

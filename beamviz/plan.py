@@ -73,7 +73,13 @@ def plan_for(prepared: PreparedScene) -> Plan:
                             f"{prepared.lights.count} light(s)")
                if diffuse else Effect(False, "no diffuse surface"))
     attenuating = [n for n, st in zip(names, media.sigma_t, strict=True) if np.any(st > 0)]
-    atten = (Effect(True, f"analytic transmittance through {', '.join(attenuating)}")
+    atten = (Effect(True, f"transmittance through {', '.join(attenuating)}")
              if attenuating else Effect(False, "no medium attenuates"))
-    hetero = Effect(False, "every medium is homogeneous: no deep shadow maps are built")
+    grids = [n for n, h in zip(names, media.heterogeneous, strict=True) if h]
+    s = prepared.settings
+    hetero = (Effect(True, f"grid media {', '.join(grids)}: delta tracking, a "
+                           f"{s.dsm_resolution}-texel progressive deep shadow map with "
+                           f"{s.dsm_slices} slices on the GPU")
+              if grids else
+              Effect(False, "every medium is homogeneous: no deep shadow maps are built"))
     return Plan(beams, multi, surface, atten, hetero)

@@ -108,7 +108,7 @@ class Renderer:
         c.add("Shooter/beams", len(shot.beams))
         c.add("Shooter/volume photons", len(shot.points))
         c.add("Beams/drawn", len(shot.beams))
-        c.add("Deep shadow maps/built", 0)  # no heterogeneous media are supported yet
+        c.values["Deep shadow maps/built"] = getattr(self.backend, "shadow_maps_built", 0)
         c.add("Surface photons/stored", 0)  # surfaces get direct light only
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
         c.add("Time/shoot s", t1 - t0)

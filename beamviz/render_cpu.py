@@ -14,6 +14,8 @@ import numpy as np
 from beamviz.beams import BeamBatch, PointBatch
 from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
+from beamviz.hetero.depth_table import DepthTable, march_table
+from beamviz.hetero.tracking import march_step
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.rng import STREAM_ESTIMATOR, pass_rng
@@ -27,29 +29,40 @@ class CameraFrame:
     directions : (H*W, 3) unit pixel ray directions (row-major from the top-left).
     walk : media crossed and the first visible surface of each ray.
     surface : (H*W, 3) direct light leaving the visible surfaces, attenuated to the eye.
+    grid_depth : the rays' optical depth through grid media (None without grid media).
     """
 
     directions: np.ndarray
     walk: Walk
     surface: np.ndarray
+    grid_depth: DepthTable | None = None  # ray-marched optical depth of the grid media
 
 
 def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
-                 shade_surfaces: bool = True) -> CameraFrame:
-    """Trace the pixel rays of a pass: media, first surfaces, and (unless another stage
+                 shade_surfaces: bool = True, march_offset: float = 0.5) -> CameraFrame:
+    """Trace the pixel rays of a pass: media, first surfaces, the ray-marched optical depth
+    of grid media (samples shifted by `march_offset` of a step), and (unless another stage
     shades them) direct surface light."""
     cam = prepared.camera
+    media = prepared.media
     directions = cam.pixel_directions(jitter)
     origins = np.broadcast_to(cam.position, directions.shape)
     w = walk(prepared, origins, directions, np.full(len(directions), prepared.camera_medium))
+    grid_depth = None
+    if media.heterogeneous.any():
+        grid_depth = march_table(media, origins, directions, w.end_t, step=march_step(media),
+                                 offset=march_offset)
     if not shade_surfaces:
-        return CameraFrame(directions, w, np.zeros_like(directions))
+        return CameraFrame(directions, w, np.zeros_like(directions), grid_depth)
     hit = np.isfinite(w.end_t)
     end = np.where(hit, w.end_t, 0.0)
     points = cam.position + directions * end[:, None]
     surface = direct_radiance(prepared, points, w.end_triangle, directions)
-    surface *= exp_neg(w.optical_depth(prepared.media.sigma_t, end))
-    return CameraFrame(directions, w, surface)
+    tau = w.optical_depth(media.sigma_t_uniform, end)
+    if grid_depth is not None:
+        tau += grid_depth.at(np.arange(len(end)), end)[:, None]
+    surface *= exp_neg(tau)
+    return CameraFrame(directions, w, surface, grid_depth)
 
 
 class CpuBackend:
@@ -69,11 +82,12 @@ class CpuBackend:
         """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light."""
         p = self.prepared
         cam = p.camera
-        frame = trace_camera(p, jitter)
+        rng = pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR)
+        frame = trace_camera(p, jitter, march_offset=float(rng.random()))
         inputs = registry.EstimateInputs(
             cam.position, frame.directions, frame.walk, beams,
             points if points is not None else PointBatch.concatenate([]), p.media, radius,
-            p.settings.kernel, pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR))
+            p.settings.kernel, rng, frame.grid_depth)
         radiance = self.estimator.evaluate(inputs)
         return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
 

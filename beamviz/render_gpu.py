@@ -20,13 +20,16 @@ import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
 from beamviz.gpu.context import create_headless
+from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
+from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
+from beamviz.shoot.rng import STREAM_SHADOW_MAP, pass_rng
 
 
 class GpuBackend:
@@ -44,7 +47,11 @@ class GpuBackend:
         self.shaders = ShaderLibrary()
         self.target = PassTarget(self.ctx, cam.width, cam.height)
         self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
-        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=prepared.settings.kernel)
+        self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \
+            else None
+        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=prepared.settings.kernel,
+                                       grid=self.grid)
+        self.shadow_maps_built = 0
         self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
@@ -60,7 +67,10 @@ class GpuBackend:
         t0 = clock()
         frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces)
         t1 = clock()
-        self.camera_textures.upload(frame.walk, p.media.sigma_t)
+        self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform)
+        if self.grid is not None:
+            self.grid.upload(self.build_shadow_map(pass_index, radius))
+            self.shadow_maps_built += 1
         self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
         self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)
@@ -80,9 +90,18 @@ class GpuBackend:
             self.stage_seconds[stage] += seconds
         return medium + surface
 
+    def build_shadow_map(self, pass_index: int, radius: float) -> ShadowMapPass:
+        """This pass's deep shadow map; its texels shrink with the radius (beamviz.hetero.dsm)."""
+        s = self.prepared.settings
+        return build_map(self.prepared.media, self.prepared.camera, base=s.dsm_resolution,
+                         slices=s.dsm_slices, shrink=radius / s.radius,
+                         rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP))
+
     def close(self) -> None:
         self.beam_pass.release()
         self.surface_pass.release()
+        if self.grid is not None:
+            self.grid.release()
         self.camera_textures.release()
         self.target.release()
         if self.owns_context:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from beamviz.beams import BeamBatch
+from beamviz.hetero.depth_table import DepthTable
 from beamviz.scene.prepare import MediaTable
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.phase import hg_eval
@@ -47,7 +48,8 @@ def _camera_optical_depth(walk: Walk, ray: np.ndarray, sigma_t: np.ndarray,
 
 
 def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: BeamBatch,
-                    media: MediaTable, radius: float, kernel: str = "box") -> np.ndarray:
+                    media: MediaTable, radius: float, kernel: str = "box",
+                    grid_depth: DepthTable | None = None) -> np.ndarray:
     """Medium radiance (R, 3) along R camera rays from `eye` against every beam.
 
     Parameters
@@ -57,6 +59,9 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
     walk : the rays' media and first visible surface (`beamviz.tracing.walk`).
     beams : the pass's beams; their power is already divided by the pass's path count.
     radius : global beam radius of this pass, m.
+    grid_depth : the rays' ray-marched optical depth through grid media (required when any
+        medium is a grid). Beams in grid media are short (delta tracking), so their Tr_b/pdf
+        is 1, and σs is taken at the blur point from the density.
     """
     n_rays = len(directions)
     out = np.zeros((n_rays, 3))
@@ -67,7 +72,9 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
     b_dot = np.einsum("bc,bc->b", w0, omega_b)
     m = np.cross(omega_b, w0)
     medium = beams["medium"]
-    flux = beams["power"] * media.sigma_s[medium]  # Φ_b σs: σs at the blur point
+    flux = beams["power"] * media.sigma_s[medium]  # Φ_b σs (× density at the blur point)
+    grid_beam = media.heterogeneous[medium]
+    sigma_t_beam = media.sigma_t_uniform[medium]  # zero for short beams in grid media
     rows_per_chunk = max(1, PAIRS_PER_CHUNK // len(beams))
     r2 = radius * radius
     for start in range(0, n_rays, rows_per_chunk):
@@ -92,10 +99,17 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
         one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
         weight = kernel_1d(np.abs(c) / sin, radius, kernel) * hg_eval(one_minus,
                                                                       media.g[medium[beam]]) / sin
-        tau = _camera_optical_depth(walk, ray, media.sigma_t, t_b)
-        tau += v_b[:, None] * media.sigma_t[medium[beam]]
+        tau = _camera_optical_depth(walk, ray, media.sigma_t_uniform, t_b)
+        tau += v_b[:, None] * sigma_t_beam[beam]
+        if grid_depth is not None:
+            tau += grid_depth.at(ray, t_b)[:, None]
+        scale = flux[beam]
+        sel = np.flatnonzero(grid_beam[beam])
+        if len(sel):
+            blur_point = eye + w0[beam[sel]] + v_b[sel, None] * omega_b[beam[sel]]
+            scale[sel] *= media.grid_density(medium[beam[sel]], blur_point)[:, None]
         with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
-            contrib = weight[:, None] * exp_neg(tau) * flux[beam]
+            contrib = weight[:, None] * exp_neg(tau) * scale
         for ch in range(3):
             out[:, ch] += np.bincount(ray, weights=contrib[:, ch], minlength=n_rays)
     return out

@@ -10,6 +10,7 @@ import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
 from beamviz.estimators import bb1d
+from beamviz.hetero.depth_table import DepthTable
 from beamviz.scene.prepare import MediaTable
 from beamviz.tracing import Walk
 
@@ -34,6 +35,7 @@ class EstimateInputs:
     radius: float
     kernel: str
     rng: np.random.Generator
+    grid_depth: DepthTable | None = None  # ray-marched optical depth through grid media
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,7 @@ class Estimator:
 
 def _bb1d(x: EstimateInputs) -> np.ndarray:
     return bb1d.medium_radiance(x.eye, x.directions, x.walk, x.beams, x.media, x.radius,
-                                x.kernel)
+                                x.kernel, x.grid_depth)
 
 
 ESTIMATORS: dict[str, Estimator] = {

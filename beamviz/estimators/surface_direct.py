@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from beamviz.hetero.tracking import march_optical_depth, march_step
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIFFUSE, LIGHT_DIRECTIONAL, PreparedScene
 from beamviz.shoot.media import exp_neg
@@ -68,7 +69,11 @@ def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle
         shadow = walk(prepared, origin[k], np.ascontiguousarray(to_light[k]), side_medium[k],
                       tmax=dist[k] - prepared.ray_epsilon)
         visible = shadow.end_triangle == MISS
-        tau = shadow.optical_depth(prepared.media.sigma_t, shadow.end_t)
+        tau = shadow.optical_depth(prepared.media.sigma_t_uniform, shadow.end_t)
+        if prepared.media.heterogeneous.any():
+            tau += march_optical_depth(prepared.media, origin[k], to_light[k],
+                                       np.zeros(len(k)), shadow.end_t,
+                                       step=march_step(prepared.media))[:, None]
         with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
             contrib = (intensity[None, :] * (cos[k] * falloff[k])[:, None] * exp_neg(tau)
                        * visible[:, None])

@@ -21,12 +21,29 @@ BEAM_INSTANCE_DTYPE = np.dtype([
     ("flux", np.float32, 3),     # location 5: Φ σs, W/m
     ("sigma_t", np.float32, 3),  # location 6: 1/m
     ("g", np.float32),           # location 7: HG asymmetry
+    ("grid", np.float32),        # location 8: 1 for a short beam in the grid medium, else 0
 ])
 
-# moderngl buffer format and attribute names, in location order, per instance.
-BEAM_INSTANCE_FORMAT = "3f 3f 1f 3f 1f 3f 3f 1f /i"
-BEAM_INSTANCE_ATTRIBUTES = ("in_start", "in_dir", "in_length", "in_m", "in_b", "in_flux",
-                            "in_sigma_t", "in_g")
+# Attribute names, in location order, with their float counts (per instance).
+BEAM_INSTANCE_ATTRIBUTES = (("in_start", 3), ("in_dir", 3), ("in_length", 1), ("in_m", 3),
+                            ("in_b", 1), ("in_flux", 3), ("in_sigma_t", 3), ("in_g", 1),
+                            ("in_grid", 1))
+
+
+def beam_vertex_content(program, buffer) -> tuple:
+    """The (buffer, format, *names) tuple of moderngl.vertex_array for the beam instances.
+
+    Attributes a program variant does not use (the compiler drops them) are skipped as
+    padding, so every variant reads the same buffer layout.
+    """
+    formats, names = [], []
+    for name, floats in BEAM_INSTANCE_ATTRIBUTES:
+        if name in program:
+            formats.append(f"{floats}f")
+            names.append(name)
+        else:
+            formats.append(f"{4 * floats}x")
+    return (buffer, " ".join(formats) + " /i", *names)
 
 
 def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
@@ -48,6 +65,7 @@ def _pack(out: np.ndarray, beams: BeamBatch, eye: np.ndarray, media: MediaTable)
     out["length"] = beams["length"]
     out["m"] = np.cross(direction, w0)
     out["b"] = np.einsum("bc,bc->b", w0, direction)
-    out["flux"] = beams["power"] * media.sigma_s[medium]
-    out["sigma_t"] = media.sigma_t[medium]
+    out["flux"] = beams["power"] * media.sigma_s[medium]  # × density at the blur point in grids
+    out["sigma_t"] = media.sigma_t_uniform[medium]  # short beams in grids: Tr_b/pdf = 1
     out["g"] = media.g[medium]
+    out["grid"] = media.heterogeneous[medium]

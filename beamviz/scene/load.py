@@ -15,6 +15,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from beamviz.errors import SceneError
 from beamviz.scene import model as m
 
@@ -190,6 +192,8 @@ def _render(t: _Table) -> m.RenderSettings:
         seed=t.integer("seed", d.seed, low=0),
         kernel=t.string("kernel", d.kernel, choices=m.KERNELS),
         jitter=t.boolean("jitter", d.jitter),
+        dsm_resolution=t.integer("dsm_resolution", d.dsm_resolution, low=1),
+        dsm_slices=t.integer("dsm_slices", d.dsm_slices, low=1),
     )
 
 
@@ -247,7 +251,87 @@ def _homogeneous(t: _Table) -> m.HomogeneousMedium:
     )
 
 
-MEDIUM_TYPES: dict[str, Callable[[_Table], m.Medium]] = {"homogeneous": _homogeneous}
+MAX_GRID_VOXELS = 256**3
+
+
+def _noise(t: _Table) -> m.NoiseDensity:
+    d = m.NoiseDensity()
+    resolution = tuple(int(v) for v in t.vector("resolution", d.resolution, low=2))
+    if any(r != v for r, v in zip(resolution, t.vector("resolution", d.resolution),
+                                   strict=True)):
+        raise t.error("resolution", "must be whole numbers")
+    if np.prod(resolution) > MAX_GRID_VOXELS:
+        raise t.error("resolution", f"at most {MAX_GRID_VOXELS} voxels")
+    return m.NoiseDensity(
+        seed=t.integer("seed", d.seed, low=0),
+        resolution=resolution,
+        frequency=t.number("frequency", d.frequency, low=0.0, low_open=True, high=1024.0),
+        octaves=t.integer("octaves", d.octaves, low=1),
+        threshold=t.number("threshold", d.threshold, low=0.0, high=1.0, high_open=True),
+    )
+
+
+def _grid(t: _Table, base_dir: Path) -> m.GridMedium:
+    sigma_a = t.vector("sigma_a", low=0.0)
+    sigma_s = t.vector("sigma_s", low=0.0)
+    sigma_t = [a + s for a, s in zip(sigma_a, sigma_s, strict=True)]
+    if max(sigma_t) - min(sigma_t) > 1e-12 * max(sigma_t):
+        raise t.error("sigma_s", "a grid medium needs grey extinction: sigma_a + sigma_s must "
+                                 f"be equal in all channels (got {sigma_t})")
+    box = _box(t, "box")
+    if box is None:
+        raise t.error("box", "is required for a grid medium (the world box the grid maps to)")
+    has_file, has_noise = t.has("file"), t.has("noise")
+    if has_file == has_noise:
+        raise t.error("file", "give exactly one density source: file = \"x.npy\" or "
+                              "noise = { ... }")
+    file = None
+    noise = None
+    if has_file:
+        file = t.string("file")
+        if not file.lower().endswith(".npy"):
+            raise t.error("file", f"must be a .npy file, got {file!r}")
+        path = base_dir / file
+        if not path.resolve().is_relative_to(base_dir.resolve()):
+            raise t.error("file", f"{file!r} lies outside the scene's folder {base_dir}")
+        load_density(path, t.source, t.path("file"))  # checked now, loaded again in prepare
+    else:
+        table = t.table("noise")
+        assert table is not None
+        noise = _noise(table)
+        table.finish()
+    return m.GridMedium(name=t.string("name"), sigma_a=sigma_a, sigma_s=sigma_s, box=box,
+                        g=t.number("g", 0.0, low=-1.0, high=1.0, low_open=True,
+                                   high_open=True),
+                        file=file, noise=noise)
+
+
+def load_density(path: Path, source: str, key: str) -> np.ndarray:
+    """A density grid from .npy without pickle: 3D, float, finite, ≥ 0, bounded in size."""
+    if not path.is_file():
+        raise SceneError(source, key, f"density file not found: {path}")
+    try:  # memory-mapped: the header is checked before any data is read
+        mapped = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, EOFError) as err:
+        raise SceneError(source, key, f"not a .npy array file: {path} ({err})") from None
+    shape, dtype = mapped.shape, mapped.dtype
+    if len(shape) != 3:
+        raise SceneError(source, key, f"density must be a 3D array, got shape {shape}")
+    if int(np.prod(shape)) > MAX_GRID_VOXELS or min(shape) < 1:
+        raise SceneError(source, key, f"grid {shape} must have 1 to {MAX_GRID_VOXELS} voxels")
+    if dtype.kind != "f":
+        raise SceneError(source, key, f"density must be float32/float64, got {dtype}")
+    grid = np.array(mapped)
+    del mapped
+    if not np.all(np.isfinite(grid)) or np.any(grid < 0):
+        raise SceneError(source, key, "density values must be finite and ≥ 0")
+    return np.asarray(grid, np.float32)
+
+
+MEDIUM_TYPES: dict[str, Callable[..., m.Medium]] = {
+    "homogeneous": lambda t, base_dir: _homogeneous(t),
+    "grid": _grid,
+}
 
 
 def _diffuse(t: _Table) -> m.Diffuse:
@@ -369,7 +453,7 @@ def scene_from_dict(data: Mapping[str, Any], *, source: str = "<dict>",
     sections: dict[str, list] = {}
     for name, build in (
         ("light", lambda t: _typed(t, LIGHT_TYPES)),
-        ("medium", lambda t: _typed(t, MEDIUM_TYPES)),
+        ("medium", lambda t: _typed(t, MEDIUM_TYPES, base)),
         ("shape", lambda t: _shape(t, base)),
     ):
         items = []
@@ -412,6 +496,10 @@ def _check_cross_references(scene: m.Scene) -> None:
             raise SceneError(src, f"shape[{i}].interior",
                              f"no medium is named {shape.interior!r} (media: {known})")
         medium = scene.media[names[shape.interior]]
+        if isinstance(medium, m.GridMedium):
+            raise SceneError(src, f"shape[{i}].interior",
+                             f"grid medium {medium.name!r} is bounded by its box; it cannot "
+                             "fill a shape")
         if medium.box is not None:
             raise SceneError(src, f"shape[{i}].interior",
                              f"medium {medium.name!r} already has a box; give it either a box "

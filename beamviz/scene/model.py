@@ -46,6 +46,9 @@ class RenderSettings:
     seed : base seed; pass i draws from the stream (seed, i).
     kernel : 1D blur kernel, "box" (1/(2r)) or "epanechnikov" (3(1-u²/r²)/(4r)).
     jitter : jitter the pixel sample inside each pixel every pass (anti-aliasing).
+    dsm_resolution : texels of the GPU's deep shadow map across the longer image side at
+        pass 1 (grid media only); the map refines as the radius shrinks.
+    dsm_slices : depth samples of that map at pass 1.
     """
 
     passes: int = 64
@@ -56,6 +59,8 @@ class RenderSettings:
     seed: int = 1
     kernel: str = "box"
     jitter: bool = True
+    dsm_resolution: int = 64
+    dsm_slices: int = 64
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,37 @@ class HomogeneousMedium:
     type: Literal["homogeneous"] = "homogeneous"
 
 
-Medium = HomogeneousMedium
+@dataclass(frozen=True)
+class NoiseDensity:
+    """Procedural density: fractal value noise in [0, 1] on a `resolution` grid, remapped as
+    max(0, (noise - threshold) / (1 - threshold)) so smoke has empty gaps."""
+
+    seed: int = 1
+    resolution: tuple[int, int, int] = (32, 32, 32)
+    frequency: float = 4.0  # noise cells across the box
+    octaves: int = 3
+    threshold: float = 0.3
+
+
+@dataclass(frozen=True)
+class GridMedium:
+    """Heterogeneous medium: σa(x) = sigma_a·density(x), σs(x) = sigma_s·density(x) inside
+    `box`, with the density a (nx, ny, nz)-indexed float32 grid from a .npy file (`file`,
+    relative to the scene) or from procedural noise, trilinearly interpolated between voxel
+    centres. Extinction must be grey (sigma_a + sigma_s equal in all channels): delta
+    tracking then needs one majorant."""
+
+    name: str
+    sigma_a: RGB
+    sigma_s: RGB
+    box: AABB
+    g: float = 0.0
+    file: str | None = None
+    noise: NoiseDensity | None = None
+    type: Literal["grid"] = "grid"
+
+
+Medium = HomogeneousMedium | GridMedium
 
 
 @dataclass(frozen=True)

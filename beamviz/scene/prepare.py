@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from beamviz.camera import PinholeCamera
+from beamviz.hetero.density import noise_grid, trilinear
 from beamviz.raycast import MISS, RayEngine
 from beamviz.scene import geometry
 from beamviz.scene import model as m
+from beamviz.scene.load import load_density
 
 VACUUM = -1
 
@@ -38,6 +40,10 @@ class MediaTable:
     grey : (M,) bool, σt equal in all channels (free flight needs no spectral weighting).
     scatters : (M,) bool, σs > 0 in some channel (only these media get beams).
     names : medium names, in scene order.
+    heterogeneous : (M,) bool, grid media: their σ above are scales of the density.
+    grids : per medium, the (nx, ny, nz) float32 density grid (None for homogeneous media).
+    grid_min, grid_max : (M, 3) world box of each grid (zeros for homogeneous media).
+    majorant : (M,) max σt inside each medium (σt · max density for grids), 1/m.
     """
 
     sigma_a: np.ndarray
@@ -47,10 +53,35 @@ class MediaTable:
     grey: np.ndarray
     scatters: np.ndarray
     names: tuple[str, ...]
+    heterogeneous: np.ndarray
+    grids: tuple[np.ndarray | None, ...]
+    grid_min: np.ndarray
+    grid_max: np.ndarray
+    majorant: np.ndarray
 
     @property
     def count(self) -> int:
         return len(self.names)
+
+    @property
+    def sigma_t_uniform(self) -> np.ndarray:
+        """σt (M, 3) of the homogeneous media, zero rows for grid media: the part of the
+        optical depth that is exact per interval (grids are ray marched)."""
+        return np.where(self.heterogeneous[:, None], 0.0, self.sigma_t)
+
+    def grid_density(self, medium: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Density (N,) at points (N, 3) of the grid media `medium` (N,), one id per point."""
+        out = np.zeros(len(points))
+        for index in np.unique(medium):
+            sel = medium == index
+            out[sel] = self.density(int(index), points[sel])
+        return out
+
+    def density(self, medium: int, points: np.ndarray) -> np.ndarray:
+        """Density (N,) of grid medium `medium` at world points (N, 3)."""
+        grid = self.grids[medium]
+        assert grid is not None, f"medium {medium} is homogeneous"
+        return trilinear(grid, self.grid_min[medium], self.grid_max[medium], points)
 
 
 @dataclass(frozen=True)
@@ -140,16 +171,34 @@ class PreparedScene:
         return out
 
 
+def _density_grid(scene: m.Scene, index: int, medium: m.GridMedium) -> np.ndarray:
+    if medium.file is not None:
+        return load_density(Path(scene.base_dir) / medium.file, scene.source,
+                            f"medium[{index}].file")
+    assert medium.noise is not None
+    return noise_grid(medium.noise)
+
+
 def _media_table(scene: m.Scene) -> MediaTable:
     sa = np.array([md.sigma_a for md in scene.media], float).reshape(-1, 3)
     ss = np.array([md.sigma_s for md in scene.media], float).reshape(-1, 3)
     st = sa + ss
+    grids = tuple(_density_grid(scene, i, md) if isinstance(md, m.GridMedium) else None
+                  for i, md in enumerate(scene.media))
+    box_min = np.array([md.box.min if isinstance(md, m.GridMedium) else (0, 0, 0)
+                        for md in scene.media], float).reshape(-1, 3)
+    box_max = np.array([md.box.max if isinstance(md, m.GridMedium) else (0, 0, 0)
+                        for md in scene.media], float).reshape(-1, 3)
+    peak = np.array([float(g.max()) if g is not None and g.size else 1.0 for g in grids])
     return MediaTable(
         sigma_a=sa, sigma_s=ss, sigma_t=st,
         g=np.array([md.g for md in scene.media], float),
         grey=np.all(st == st[:, :1], axis=1) if len(st) else np.zeros(0, bool),
         scatters=np.any(ss > 0, axis=1),
         names=tuple(md.name for md in scene.media),
+        heterogeneous=np.array([g is not None for g in grids], bool),
+        grids=grids, grid_min=box_min, grid_max=box_max,
+        majorant=(st.max(axis=1) if len(st) else np.zeros(0)) * peak,
     )
 
 

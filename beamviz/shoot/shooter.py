@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.hetero.tracking import delta_track
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM, PreparedScene
 from beamviz.shoot import media as free_flight
@@ -100,6 +101,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     grey = np.concatenate([mtab.grey, [True]])
     scatters = np.concatenate([mtab.scatters, [False]])
     g = np.concatenate([mtab.g, [0.0]])
+    heterogeneous = np.concatenate([mtab.heterogeneous, [False]])
     eps = prepared.ray_epsilon
     beams: list[BeamBatch] = []
     points: list[PointBatch] = []
@@ -113,16 +115,22 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         # A bounded medium always ends at a surface; a miss inside one is a leak through a
         # crack in the geometry, and the path is treated as escaping there.
         leaked = in_medium & (tri == MISS)
-        store = in_medium & scatters[med] & ~leaked
-        beams.append(BeamBatch.build(paths.pos[store], paths.dir[store], t[store],
-                                     paths.power[store], med[store], paths.bounce[store],
-                                     paths.path[store]))
-
         u = rng.random((len(paths), 6))
         d = np.full(len(paths), np.inf)
-        d[in_medium] = free_flight.sample_free_flight(sigma_t[med[in_medium]],
-                                                      grey[med[in_medium]],
-                                                      u[in_medium, 0], u[in_medium, 1])
+        uniform = in_medium & ~heterogeneous[med]
+        d[uniform] = free_flight.sample_free_flight(sigma_t[med[uniform]], grey[med[uniform]],
+                                                    u[uniform, 0], u[uniform, 1])
+        grid = in_medium & heterogeneous[med]
+        if grid.any():
+            d[grid] = delta_track(mtab, med[grid], paths.pos[grid], paths.dir[grid], t[grid],
+                                  rng)
+        # Long beams run to the surface (the estimator applies Tr_b); in grid media the beam
+        # is short, ending at the delta-tracked collision, so Tr_b / pdf = 1.
+        length = np.where(grid, np.minimum(d, t), t)
+        store = in_medium & scatters[med] & ~leaked
+        beams.append(BeamBatch.build(paths.pos[store], paths.dir[store], length[store],
+                                     paths.power[store], med[store], paths.bounce[store],
+                                     paths.path[store]))
         collide = in_medium & (d < t)
         through = in_medium & ~collide & ~leaked
 

@@ -9,8 +9,30 @@
 //                                     [m] along the ray of pixel `texel`; constant past the
 //                                     last boundary.
 
+//
+// With GRID_MEDIA defined, the optical depth of the grid medium is added from this pass's
+// deep shadow map (beamviz/hetero/dsm.py): u_grid_depth holds tau at slices k * far / S of
+// rays through jittered points of each texel; it is read trilinearly (linear in tau).
+
 uniform int u_layers;                   // boundaries stored per pixel
 uniform sampler2DArray u_camera_depth;  // layer k: (t_k, optical depth rgb at t_k)
+
+#ifdef GRID_MEDIA
+uniform sampler3D u_grid_depth;  // (Wd, Hd, S + 1) optical depth, rows bottom-first
+uniform float u_grid_far;        // distance of the last slice [m]
+uniform vec2 u_grid_jitter;      // sample-ray offset in texels (x right, y down the image)
+
+//   grid_optical_depth(image, t) -> tau of the grid medium at distance t [m] along the ray
+//                                   through `image` (0..1 from the left and from the top).
+float grid_optical_depth(vec2 image, float t) {
+    ivec3 size = textureSize(u_grid_depth, 0);
+    float u = image.x - u_grid_jitter.x / float(size.x);
+    float v = 1.0 - image.y + u_grid_jitter.y / float(size.y);
+    float slices = float(size.z - 1);
+    float w = (clamp(t / u_grid_far, 0.0, 1.0) * slices + 0.5) / float(size.z);
+    return u_grid_far > 0.0 ? texture(u_grid_depth, vec3(u, v, w)).r : 0.0;
+}
+#endif
 
 // Optical depth along the pixel ray at distance t: linear between stored boundaries (exact
 // for piecewise-homogeneous media, theory.md 5.2's "interpolate tau, never Tr").

@@ -15,8 +15,11 @@
 //   in_length  [m]                                in_m       w_b x (start - eye), float64-made
 //   in_b       dot(start - eye, w_b), float64-made
 //   in_flux    Phi * sigma_s [W/m]                in_sigma_t [1/m]     in_g  HG asymmetry
-// Defines: KERNEL_EPANECHNIKOV (else box); PLAIN_FILL replaces the estimator by a constant
-// write, so a benchmark can measure the same quads' bare fill cost.
+//   in_grid    1 for a short beam in the grid medium (sigma_s scales with the density at the
+//              blur point; its Tr_b/pdf = 1, so in_sigma_t is 0), else 0
+// Defines: KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
+// density texture and the deep shadow map are read only then); PLAIN_FILL replaces the
+// estimator by a constant write, so a benchmark can measure the same quads' bare fill cost.
 
 #include "common/constants.glsl"
 #include "common/math.glsl"
@@ -42,6 +45,7 @@ layout(location = 4) in float in_b;
 layout(location = 5) in vec3 in_flux;
 layout(location = 6) in vec3 in_sigma_t;
 layout(location = 7) in float in_g;
+layout(location = 8) in float in_grid;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;
@@ -56,6 +60,7 @@ flat out vec3 v_w0;
 flat out vec3 v_flux;
 flat out vec3 v_sigma_t;
 flat out float v_g;
+flat out float v_grid;
 
 void main() {
     v_dir = in_dir;
@@ -66,6 +71,7 @@ void main() {
     v_flux = in_flux;
     v_sigma_t = in_sigma_t;
     v_g = in_g;
+    v_grid = in_grid;
 
     int corner = gl_VertexID & 3;
     float side = (corner & 1) == 0 ? -1.0 : 1.0;
@@ -110,6 +116,13 @@ flat in vec3 v_w0;
 flat in vec3 v_flux;
 flat in vec3 v_sigma_t;
 flat in float v_g;
+flat in float v_grid;
+
+#ifdef GRID_MEDIA
+uniform sampler3D u_density;    // grid density, GL_LINEAR, voxel values at voxel centres
+uniform vec3 u_grid_min;        // grid box, eye-relative [m]
+uniform vec3 u_grid_size;       // grid box extent [m]
+#endif
 
 out vec4 out_radiance;
 
@@ -151,7 +164,17 @@ void main() {
 #endif
     float phase = hg_phase_dirs(v_dir, -w_c, v_g);
     vec3 tau = camera_optical_depth(texel, t_closest) + v_sigma_t * v_closest;
-    vec3 radiance = kernel * phase / sin_theta * v_flux * exp_neg(tau);
+    vec3 flux = v_flux;
+#ifdef GRID_MEDIA
+    vec2 image = vec2(gl_FragCoord.x + u_jitter.x, row_from_top + u_jitter.y) / u_size;
+    tau += vec3(grid_optical_depth(image, t_closest));
+    if (v_grid > 0.5) {  // sigma_s at the blur point
+        vec3 uvw = (v_w0 + v_closest * v_dir - u_grid_min) / u_grid_size;
+        bool inside = all(greaterThanEqual(uvw, vec3(0.0))) && all(lessThanEqual(uvw, vec3(1.0)));
+        flux *= inside ? texture(u_density, uvw).r : 0.0;
+    }
+#endif
+    vec3 radiance = kernel * phase / sin_theta * flux * exp_neg(tau);
     if (any(isnan(radiance)) || any(isinf(radiance))) {
         discard;  // firewall: never blend a non-finite value into the estimate
     }

@@ -22,6 +22,7 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 # attenuation, heterogeneous).
 EXPECTED = {
     "spotlight_fog": (True, True, True, True, False),
+    "smoke_shaft": (True, True, True, True, True),
 }
 
 

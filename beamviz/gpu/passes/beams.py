@@ -7,12 +7,13 @@ import moderngl
 import numpy as np
 
 from beamviz.camera import PinholeCamera
-from beamviz.gpu.layouts import BEAM_INSTANCE_ATTRIBUTES, BEAM_INSTANCE_DTYPE, BEAM_INSTANCE_FORMAT
+from beamviz.gpu.grid import GridTextures
+from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget, mat4_bytes
 from beamviz.progressive import RADIUS_MIN
 
-SURFACE_UNIT, DEPTH_UNIT = 0, 1
+SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 INITIAL_CAPACITY = 4096  # beams; the instance buffer doubles when a pass needs more
 
 
@@ -20,10 +21,14 @@ class BeamSplatPass:
     """Owns the beam program, the reusable instance buffer and its vertex array."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
-                 plain_fill: bool = False) -> None:
-        """`plain_fill` draws the same quads with a constant fragment (fill-rate bound)."""
+                 plain_fill: bool = False, grid: GridTextures | None = None) -> None:
+        """`plain_fill` draws the same quads with a constant fragment (fill-rate bound);
+        `grid` compiles the grid-medium variant (density and deep shadow map reads)."""
         self.ctx = ctx
+        self.grid = grid
         defines: dict = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        if grid is not None:
+            defines["GRID_MEDIA"] = None
         if plain_fill:
             defines["PLAIN_FILL"] = None
         defines["RADIUS_MIN"] = RADIUS_MIN
@@ -44,10 +49,8 @@ class BeamSplatPass:
                 self.capacity *= 2
             self._release_buffers()
             self.buffer = self.ctx.buffer(reserve=self.capacity * BEAM_INSTANCE_DTYPE.itemsize)
-            # skip_errors: the PLAIN_FILL variant leaves the estimator's attributes unused.
-            self.vao = self.ctx.vertex_array(
-                self.program, [(self.buffer, BEAM_INSTANCE_FORMAT, *BEAM_INSTANCE_ATTRIBUTES)],
-                skip_errors=True)
+            self.vao = self.ctx.vertex_array(self.program,
+                                             [beam_vertex_content(self.program, self.buffer)])
             self.reallocations += 1
         if self.count:
             self.buffer.write(instances.tobytes())
@@ -71,6 +74,10 @@ class BeamSplatPass:
             "u_surface_distance": SURFACE_UNIT,
             "u_camera_depth": DEPTH_UNIT,
         }
+        if self.grid is not None:
+            values.update(self.grid.uniforms(camera.position), u_density=DENSITY_UNIT,
+                          u_grid_depth=GRID_DEPTH_UNIT)
+            self.grid.bind(DENSITY_UNIT, GRID_DEPTH_UNIT)
         self.program["u_camera_to_clip"].write(mat4_bytes(
             camera.world_to_clip_camera_relative(near, far, jitter)))
         for name, value in values.items():
