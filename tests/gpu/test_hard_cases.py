@@ -68,8 +68,8 @@ def test_beams_parallel_and_into_the_eye(gpu_ctx, g):
     tilt = np.radians([0.0, 0.05, 0.2, 1.0])
     dirs = [[np.sin(a), 0.0, np.cos(a)] for a in tilt] + [[np.sin(a), 0.0, -np.cos(a)]
                                                            for a in tilt]
-    origins = [eye + [0.01 * k, 0.02, -3.0] for k in range(4)] + \
-              [eye + [0.01 * k, -0.02, -0.5] for k in range(4)]
+    origins = ([eye + np.array([0.01 * k, 0.02, -3.0]) for k in range(4)]
+               + [eye + np.array([0.01 * k, -0.02, -0.5]) for k in range(4)])
     beams = _beams(origins, dirs, np.full(8, 2.5))
     cpu, gpu = _both(gpu_ctx, prepared, beams, 0.02)
     if cpu.max() > 0:
@@ -110,7 +110,7 @@ def test_very_thick_medium(gpu_ctx):
     # A beam 5 cm in front of the eye: visible where it crosses the view, while its far part
     # lies ~1000 optical depths away.
     eye = prepared.camera.position
-    near_beam = _beams([eye + [-0.1, 0.0, -0.05]], [[1.0, 0.0, 0.0]], [7.0])
+    near_beam = _beams([eye + np.array([-0.1, 0.0, -0.05])], [[1.0, 0.0, 0.0]], [7.0])
     cpu, gpu = _both(gpu_ctx, prepared, near_beam, 0.01)
     assert cpu.max() > 1e-6
     assert _rel(gpu, cpu) < TOLERANCE
@@ -128,9 +128,10 @@ def test_tiny_and_huge_radii(gpu_ctx, radius):
 def test_zero_and_sub_epsilon_length_beams(gpu_ctx):
     prepared = prepare(_scene())
     eye = prepared.camera.position
-    beams = _beams([eye + [0, 0, -2]] * 3, [[1.0, 0, 0]] * 3, [0.0, 1e-300, 1e-12])
+    beams = _beams([eye + np.array([0.0, 0.0, -2.0])] * 3, [[1.0, 0, 0]] * 3,
+                   [0.0, 1e-300, 1e-12])
     assert len(beams) == 2 and beams.dropped_empty == 1
-    cpu, gpu = _both(gpu_ctx, prepared, beams, 0.05)
+    _, gpu = _both(gpu_ctx, prepared, beams, 0.05)
     assert gpu.max() < 1e-6  # a 1e-12 m beam carries a 1e-12 share of a beam's light
 
 
@@ -148,7 +149,7 @@ def test_far_from_the_origin(gpu_ctx):
         data["render"].update(beams_per_pass=800, max_bounces=0)
         prepared = prepare(scene_from_dict(data))
         images.append(_both(gpu_ctx, prepared, shoot_pass(prepared, 1).beams, 0.05))
-    (cpu_near, gpu_near), (cpu_far, gpu_far) = images
+    (cpu_near, _), (cpu_far, gpu_far) = images
     assert cpu_near.max() > 0
     # Same photons (positions differ by the offset, float64) and eye-relative GPU data.
     assert _rel(cpu_far, cpu_near) < 1e-6
