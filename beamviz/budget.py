@@ -35,11 +35,15 @@ def available_bytes() -> int:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
+def _gib(n: int) -> str:
+    return f"{n / 2**30:.1f}" if n < 2**80 else f"{n >> 30}"  # float() of n may overflow
+
+
 def check_memory(scene: Scene) -> None:
     need, have = estimate_bytes(scene), available_bytes()
-    if need > 0.8 * have:
+    if need * 5 > have * 4:  # integers: no overflow for any request
         raise BeamvizInputError(
-            f"{scene.source}: this render needs about {need / 2**30:.1f} GiB "
+            f"{scene.source}: this render needs about {_gib(need)} GiB "
             f"({scene.film.width}×{scene.film.height} pixels, {scene.render.beams_per_pass} "
-            f"light paths per pass) but only {have / 2**30:.1f} GiB is available; lower "
+            f"light paths per pass) but only {_gib(have)} GiB is available; lower "
             "the resolution or beams_per_pass")

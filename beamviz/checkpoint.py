@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,16 +59,33 @@ class Checkpoint:
     @staticmethod
     def load(path: str | os.PathLike) -> Checkpoint:
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if int(z["version"]) != FORMAT_VERSION:
-                    raise BeamvizInputError(f"{path}: checkpoint format {int(z['version'])}, "
-                                            f"this beamviz reads {FORMAT_VERSION}")
-                return Checkpoint(np.array(z["total"], np.float64), int(z["passes"]),
-                                  float(z["radius"]), str(z["scene_hash"]))
+            z = np.load(path, allow_pickle=False)
         except FileNotFoundError:
             raise BeamvizInputError(f"{path}: checkpoint file not found") from None
-        except (OSError, ValueError, KeyError) as err:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise BeamvizInputError(f"{path}: not a beamviz checkpoint ({err})") from None
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise BeamvizInputError(f"{path}: not a beamviz checkpoint (a bare array)")
+        with z:
+            try:
+                fields = {k: z[k] for k in ("version", "total", "passes", "radius",
+                                            "scene_hash")}
+            except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+                raise BeamvizInputError(f"{path}: damaged checkpoint ({err})") from None
+        scalars = ("version", "passes", "radius", "scene_hash")
+        if any(fields[k].shape != () for k in scalars) or fields["total"].ndim != 3:
+            raise BeamvizInputError(f"{path}: damaged checkpoint (fields of the wrong shape)")
+        try:
+            version = int(fields["version"])
+            checkpoint = Checkpoint(np.array(fields["total"], np.float64),
+                                    int(fields["passes"]), float(fields["radius"]),
+                                    str(fields["scene_hash"]))
+        except (TypeError, ValueError) as err:
+            raise BeamvizInputError(f"{path}: damaged checkpoint ({err})") from None
+        if version != FORMAT_VERSION:
+            raise BeamvizInputError(f"{path}: checkpoint format {version}, this beamviz reads "
+                                    f"{FORMAT_VERSION}")
+        return checkpoint
 
     def check_matches(self, path: str | os.PathLike, expected_hash: str,
                       shape: tuple[int, ...]) -> None:
@@ -77,3 +95,6 @@ class Checkpoint:
                 "pass, radius, size, backend...); resume with the same ones")
         if self.total.shape != shape or not np.all(np.isfinite(self.total)):
             raise BeamvizInputError(f"{path}: checkpoint image is damaged or of another size")
+        if not 1 <= self.passes <= 2**40 or not (np.isfinite(self.radius) and self.radius > 0):
+            raise BeamvizInputError(f"{path}: damaged checkpoint (passes {self.passes}, "
+                                    f"radius {self.radius})")

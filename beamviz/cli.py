@@ -12,7 +12,7 @@ from pathlib import Path
 
 from beamviz.errors import BeamvizInputError
 from beamviz.scene import model as m
-from beamviz.scene.load import MAX_FILM_SIZE
+from beamviz.scene.load import MAX_BEAMS_PER_PASS, MAX_FILM_SIZE
 
 EXIT_INPUT = 2
 EXIT_NO_BACKEND = 3
@@ -37,6 +37,13 @@ def _positive_int(text: str) -> int:
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be ≥ 1, got {value}")
+    return value
+
+
+def _beam_count(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_BEAMS_PER_PASS:
+        raise argparse.ArgumentTypeError(f"must be ≤ {MAX_BEAMS_PER_PASS}, got {text[:20]}")
     return value
 
 
@@ -85,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--passes", type=_positive_int)
     render.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
                         help="stop after the pass that crosses this many seconds")
-    render.add_argument("--beams-per-pass", type=_positive_int, help="light paths per pass")
+    render.add_argument("--beams-per-pass", type=_beam_count, help="light paths per pass")
     render.add_argument("--width", type=_pixels)
     render.add_argument("--height", type=_pixels)
     render.add_argument("--radius", type=_positive_float, help="initial beam radius, m")
@@ -159,11 +166,12 @@ class _StopRequest:
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        self.passes_over = False  # once the pass loop has ended, signals are only noted
 
     def __call__(self, signum: int, frame) -> None:
-        if self.signal is not None and signum == signal.SIGINT:
+        if self.signal is not None and signum == signal.SIGINT and not self.passes_over:
             raise KeyboardInterrupt
-        self.signal = signum
+        self.signal = self.signal or signum
 
     @property
     def exit_code(self) -> int:
@@ -175,8 +183,6 @@ def _render(args: argparse.Namespace) -> int:
 
     from beamviz.budget import check_memory
     from beamviz.checkpoint import Checkpoint, scene_hash
-    from beamviz.output.exr import write_exr
-    from beamviz.output.png import write_png
     from beamviz.render import Renderer
     from beamviz.scene.load import load_scene
     from beamviz.scene.prepare import prepare
@@ -227,17 +233,29 @@ def _render(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         stop.signal = signal.SIGINT  # the pass in flight is dropped; the average is intact
     finally:
+        stop.passes_over = True  # a further Ctrl-C must not break the writes below
         bar.close()
+    try:
+        return _finish_render(args, scene, renderer, stop, prepare_s,
+                              time.perf_counter() - t1, save_checkpoint)
+    finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-    render_s = time.perf_counter() - t1
+
+
+def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
+                   save_checkpoint) -> int:
+    """Write the outputs and print the summary of a render that has stopped."""
+    from beamviz.output.exr import write_exr
+    from beamviz.output.png import write_png
+
     interrupted = stop.signal is not None
     done = renderer.average.passes
     meta = {
         "scene": scene.source, "seed": scene.render.seed, "passes": done,
         "beams_per_pass": scene.render.beams_per_pass, "radius": scene.render.radius,
         "alpha": scene.render.alpha, "backend": renderer.backend.name,
-        "complete": "no" if interrupted or done < passes else "yes",
+        "complete": "no" if interrupted else "yes",
     }
     if done:
         save_checkpoint()

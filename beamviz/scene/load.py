@@ -22,6 +22,7 @@ from beamviz.scene import model as m
 
 MESH_SUFFIXES = (".obj", ".ply")
 MAX_FILM_SIZE = 16384  # pixels per side
+MAX_BEAMS_PER_PASS = 10**9  # light paths per pass (memory is checked again before a render)
 
 
 class _Table:
@@ -69,12 +70,15 @@ class _Table:
         value = self.raw(name, default)
         return _check_number(value, self.error, name, low, high, low_open, high_open)
 
-    def integer(self, name: str, default: Any = ..., *, low: int | None = None) -> int:
+    def integer(self, name: str, default: Any = ..., *, low: int | None = None,
+                high: int = 2**63 - 1) -> int:
         value = self.raw(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {_kind(value)}")
         if low is not None and value < low:
-            raise self.error(name, f"must be ≥ {low}, got {value}")
+            raise self.error(name, f"must be ≥ {low}, got {_kind(value)}")
+        if value > high:
+            raise self.error(name, f"must be ≤ {high}, got {_kind(value)}")
         return value
 
     def boolean(self, name: str, default: Any = ...) -> bool:
@@ -121,6 +125,8 @@ class _Table:
 def _kind(value: Any) -> str:
     if isinstance(value, bool):
         return f"a boolean ({value})"
+    if isinstance(value, int) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
     if isinstance(value, int | float):
         return f"a number ({value})"
     if isinstance(value, str):
@@ -135,7 +141,11 @@ def _kind(value: Any) -> str:
 def _check_number(value, error, name, low, high, low_open, high_open) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise error(name, f"must be a number, got {_kind(value)}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond float range (str() of it may fail as well)
+        raise error(name, f"must be finite, got an integer of {value.bit_length()} bits") \
+            from None
     if not math.isfinite(value):
         raise error(name, f"must be finite, got {value}")
     if low is not None and (value <= low if low_open else value < low):
@@ -185,7 +195,8 @@ def _render(t: _Table) -> m.RenderSettings:
     d = m.RenderSettings()
     return m.RenderSettings(
         passes=t.integer("passes", d.passes, low=1),
-        beams_per_pass=t.integer("beams_per_pass", d.beams_per_pass, low=1),
+        beams_per_pass=t.integer("beams_per_pass", d.beams_per_pass, low=1,
+                                 high=MAX_BEAMS_PER_PASS),
         radius=t.number("radius", d.radius, low=0.0, low_open=True),
         alpha=t.number("alpha", d.alpha, low=0.0, high=1.0, low_open=True),
         max_bounces=t.integer("max_bounces", d.max_bounces, low=0),
@@ -291,9 +302,7 @@ def _grid(t: _Table, base_dir: Path) -> m.GridMedium:
         file = t.string("file")
         if not file.lower().endswith(".npy"):
             raise t.error("file", f"must be a .npy file, got {file!r}")
-        path = base_dir / file
-        if not path.resolve().is_relative_to(base_dir.resolve()):
-            raise t.error("file", f"{file!r} lies outside the scene's folder {base_dir}")
+        path = _data_path(t, "file", base_dir, file, "density")
         load_density(path, t.source, t.path("file"))  # checked now, loaded again in prepare
     else:
         table = t.table("noise")
@@ -379,16 +388,27 @@ def _box_shape(t: _Table, base_dir: Path) -> m.BoxShape:
     return m.BoxShape(min=lo, max=hi)
 
 
+def _data_path(t: _Table, key: str, base_dir: Path, file: str, what: str) -> Path:
+    """A data file named by the scene: inside the scene's folder (links resolved), existing."""
+    path = base_dir / file
+    try:
+        inside = path.resolve().is_relative_to(base_dir.resolve())
+        exists = path.is_file()
+    except (OSError, ValueError, RuntimeError) as err:  # NUL bytes, link loops, long names
+        raise t.error(key, f"unusable {what} path {file!r}: {err}") from None
+    if not inside:
+        raise t.error(key, f"{what} file {file!r} lies outside the scene's folder {base_dir}; "
+                           "keep data files beside or below the scene file")
+    if not exists:
+        raise t.error(key, f"{what} file not found: {path}")
+    return path
+
+
 def _mesh(t: _Table, base_dir: Path) -> m.MeshShape:
     file = t.string("file")
     if not file.lower().endswith(MESH_SUFFIXES):
         raise t.error("file", f"must be an OBJ or PLY file, got {file!r}")
-    path = base_dir / file
-    if not path.resolve().is_relative_to(base_dir.resolve()):
-        raise t.error("file", f"mesh {file!r} lies outside the scene's folder {base_dir}; "
-                              "keep meshes beside or below the scene file")
-    if not path.is_file():
-        raise t.error("file", f"mesh file not found: {path}")
+    path = _data_path(t, "file", base_dir, file, "mesh")
     scale = t.vector("scale", (1.0, 1.0, 1.0))
     if any(abs(s) < 1e-12 for s in scale):
         raise t.error("scale", "must be non-zero on every axis")
@@ -426,12 +446,17 @@ def _shape(t: _Table, base_dir: Path) -> m.Shape:
     return m.Shape(geometry=geometry, material=material, interior=interior)
 
 
+MAX_ITEMS = {"light": 64, "medium": 64, "shape": 4096}
+
+
 def _list(top: _Table, name: str) -> list[_Table]:
     value = top.raw(name, [])
     if isinstance(value, Mapping):
         value = [value]  # a single [light] table instead of [[light]]
     if not isinstance(value, list):
         raise top.error(name, f"must be an array of tables ([[{name}]]), got {_kind(value)}")
+    if len(value) > MAX_ITEMS[name]:
+        raise top.error(name, f"at most {MAX_ITEMS[name]} [[{name}]] tables, got {len(value)}")
     return [_Table(v, f"{name}[{i}]", top.source) for i, v in enumerate(value)]
 
 
@@ -536,7 +561,7 @@ def load_scene(path: str | os.PathLike) -> m.Scene:
         raise SceneError(source, "", f"not UTF-8 text (byte {err.start})") from None
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
+    except ValueError as err:  # TOMLDecodeError, and integer literals too long to convert
         raise SceneError(source, "", f"invalid TOML: {' '.join(str(err).split())}") from None
     except RecursionError:
         raise SceneError(source, "", "invalid TOML: nested too deeply") from None
