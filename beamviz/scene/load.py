@@ -408,7 +408,7 @@ def _mesh(t: _Table, base_dir: Path) -> m.MeshShape:
     file = t.string("file")
     if not file.lower().endswith(MESH_SUFFIXES):
         raise t.error("file", f"must be an OBJ or PLY file, got {file!r}")
-    path = _data_path(t, "file", base_dir, file, "mesh")
+    _data_path(t, "file", base_dir, file, "mesh")  # inside the scene folder, and present
     scale = t.vector("scale", (1.0, 1.0, 1.0))
     if any(abs(s) < 1e-12 for s in scale):
         raise t.error("scale", "must be non-zero on every axis")
