@@ -19,7 +19,8 @@ import numpy as np
 from beamviz.beams import BeamBatch
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
-from beamviz.render_cpu import trace_camera
+from beamviz.render import Renderer
+from beamviz.render_cpu import CpuBackend, trace_camera
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.model import Scene
 from beamviz.scene.prepare import PreparedScene, prepare
@@ -119,4 +120,42 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
                      f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} |")
+    return "\n".join(lines)
+
+
+def run_dsm_bench(scene: Scene, *, size: int, resolutions: list[int],
+                  pass_counts: list[int], paths: int) -> str:
+    """Deep shadow map cost and accuracy: for each map resolution, the GPU's relative RMSE
+    against the CPU reference (per-pixel ray marching) after each pass count, with the same
+    seed, so both see the same beams and the difference is the map's alone; and the GPU's
+    ms per pass (map build and upload included)."""
+    scene = replace(scene, film=replace(scene.film, width=size, height=size),
+                    render=replace(scene.render, beams_per_pass=paths))
+    prepared = prepare(scene)
+    cpu = Renderer(prepared, CpuBackend(prepared))
+    references = {}
+    for n in sorted(pass_counts):
+        cpu.run(n)
+        references[n] = cpu.image
+    lines = [f"Scene `{scene.source}` at {size}×{size}, {paths} light paths per pass; "
+             "relative RMSE of the GPU against the CPU reference after N passes.", "",
+             "| map texels (pass 1) | " + " | ".join(f"N = {n}" for n in sorted(pass_counts))
+             + " | ms per pass |", "|---" * (len(pass_counts) + 2) + "|"]
+    for resolution in resolutions:
+        p = prepare(replace(scene, render=replace(scene.render, dsm_resolution=resolution,
+                                                  dsm_slices=resolution)))
+        gpu = Renderer(p, GpuBackend(p))
+        errors = []
+        try:
+            t0 = time.perf_counter()
+            for n in sorted(pass_counts):
+                gpu.run(n)
+                ref = references[n]
+                errors.append(float(np.sqrt(np.mean((gpu.image - ref) ** 2))
+                                    / np.sqrt(np.mean(ref**2))))
+            ms = (time.perf_counter() - t0) / max(pass_counts) * 1e3
+        finally:
+            gpu.close()
+        lines.append(f"| {resolution}² | " + " | ".join(f"{e:.2%}" for e in errors)
+                     + f" | {ms:.0f} |")
     return "\n".join(lines)

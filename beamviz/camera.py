@@ -1,4 +1,9 @@
-"""The pinhole camera shared by the CPU reference and the GPU: pixel rays and matrices.
+"""The camera shared by the CPU reference and the GPU: pixel rays and matrices.
+
+A thin lens (lens_radius > 0) takes one lens sample per pass (`with_lens_sample`): that
+pass's camera has its origin moved to the lens point, and every pixel ray aims at the point
+its pinhole ray meets on the focus plane (at focus_distance along the view axis), so
+defocus converges as passes accumulate, like the pixel jitter.
 
 Conventions: image row 0 is the top of the picture; pixel (row i, column j) has its centre at
 (j + 0.5, i + 0.5) in pixel units, offset by the pass's sub-pixel jitter (same for every
@@ -8,7 +13,7 @@ pixel of a pass, so the GPU can reproduce it with one projection). Camera space 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -23,6 +28,10 @@ class PinholeCamera:
     forward, right, up : (3,) orthonormal world-space basis (forward = view direction).
     tan_half_fov : tan of half the vertical field of view.
     width, height : image size in pixels.
+    lens_radius : thin-lens aperture radius, m (0: pinhole).
+    focus_distance : distance of the focus plane along the view axis, m.
+    lens_offset : (3,) this pass's lens point minus the lens centre (already added to
+        `position`, which is where the pass's rays start).
     """
 
     position: np.ndarray
@@ -32,17 +41,31 @@ class PinholeCamera:
     tan_half_fov: float
     width: int
     height: int
+    lens_radius: float = 0.0
+    focus_distance: float = 1.0
+    lens_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @staticmethod
     def from_scene(camera: m.Camera, film: m.Film) -> PinholeCamera:
         eye = np.asarray(camera.position, float)
         forward = np.asarray(camera.look_at, float) - eye
-        forward /= np.linalg.norm(forward)
+        look_distance = float(np.linalg.norm(forward))
+        forward /= look_distance
         right = np.cross(forward, np.asarray(camera.up, float))
         right /= np.linalg.norm(right)
         up = np.cross(right, forward)
+        focus = camera.focus_distance if camera.focus_distance is not None else look_distance
         return PinholeCamera(eye, forward, right, up, float(np.tan(np.radians(camera.fov) / 2)),
-                             film.width, film.height)
+                             film.width, film.height, camera.lens_radius, float(focus))
+
+    def with_lens_sample(self, u: float, v: float) -> PinholeCamera:
+        """The camera of a pass whose lens sample is (u, v) in [0, 1)²: a point of the lens
+        disk, uniform in area (concentric-free polar map: r = R√u, φ = 2πv)."""
+        r = self.lens_radius * np.sqrt(u)
+        phi = 2.0 * np.pi * v
+        offset = r * (np.cos(phi) * self.right + np.sin(phi) * self.up)
+        return replace(self, position=self.position - self.lens_offset + offset,
+                       lens_offset=offset)
 
     @property
     def aspect(self) -> float:
@@ -60,11 +83,14 @@ class PinholeCamera:
 
     def directions_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Unit directions (N, 3) through continuous image points: x in pixels from the left
-        edge, y in pixels from the top edge."""
+        edge, y in pixels from the top edge. With a lens, the rays leave the lens point and
+        meet the pinhole rays on the focus plane."""
         sx = (2.0 * x / self.width - 1.0) * self.tan_half_fov * self.aspect
         sy = (1.0 - 2.0 * y / self.height) * self.tan_half_fov
         d = (self.forward[None, :] + sx[:, None] * self.right[None, :]
              + sy[:, None] * self.up[None, :])
+        if self.lens_radius > 0:
+            d = self.focus_distance * d - self.lens_offset  # focus point, from the lens point
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
     def world_to_view(self) -> np.ndarray:
@@ -87,9 +113,12 @@ class PinholeCamera:
         proj[1, 1] = 1.0 / t
         # The fragment at window pixel centre c must see the ray through c + jitter, so NDC is
         # shifted by -2dx/W in x and +2dy/H in y (rows run down). NDC x = P00·x/(-z) - P02, so
-        # the shift goes in the third column (a sheared frustum).
-        proj[0, 2] = 2.0 * jitter[0] / self.width
-        proj[1, 2] = -2.0 * jitter[1] / self.height
+        # the shift goes in the third column (a sheared frustum). A lens point offset by
+        # (lx, ly) from the lens centre shears the frustum so that the focus plane keeps its
+        # image: NDC x = x'/(z t a) + lx/(t a f) for x' measured from the lens point.
+        lx, ly = self.lens_offset @ self.right, self.lens_offset @ self.up
+        proj[0, 2] = 2.0 * jitter[0] / self.width - lx / (t * self.aspect * self.focus_distance)
+        proj[1, 2] = -2.0 * jitter[1] / self.height - ly / (t * self.focus_distance)
         proj[2, 2] = -(far + near) / (far - near)
         proj[2, 3] = -2.0 * far * near / (far - near)
         proj[3, 2] = -1.0

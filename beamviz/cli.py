@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--size", type=_pixels, default=512, help="image side in pixels")
     bench.add_argument("--paths", default="1000,10000,100000",
                        help="comma-separated light paths per pass to time")
+    bench.add_argument("--dsm", action="store_true",
+                       help="instead: deep shadow map resolution × passes → error and ms "
+                            "(default scene: the bundled smoke_shaft)")
 
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=Path)
@@ -295,7 +298,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from beamviz.bench import run_bench
+    from beamviz.bench import run_bench, run_dsm_bench
     from beamviz.resources import data_folder
     from beamviz.scene.load import load_scene
 
@@ -306,6 +309,11 @@ def _bench(args: argparse.Namespace) -> int:
             f"--paths {args.paths}: expected integers like 1000,10000") from None
     if not counts or min(counts) < 1:
         raise BeamvizInputError(f"--paths {args.paths}: every count must be ≥ 1")
+    if args.dsm:
+        path = args.scene or data_folder("scenes") / "smoke_shaft.toml"
+        print(run_dsm_bench(load_scene(path), size=args.size, resolutions=[16, 32, 64, 128],
+                            pass_counts=[1, 4, 16], paths=counts[0]))
+        return 0
     path = args.scene or data_folder("scenes") / "spotlight_fog.toml"
     print(run_bench(load_scene(path), size=args.size, path_counts=counts))
     return 0

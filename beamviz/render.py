@@ -16,10 +16,11 @@ from typing import Protocol
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.camera import PinholeCamera
 from beamviz.plan import STAGES, plan_for
 from beamviz.progressive import RunningAverage, radius_at
 from beamviz.scene.prepare import PreparedScene
-from beamviz.shoot.rng import STREAM_CAMERA, pass_rng
+from beamviz.shoot.rng import STREAM_CAMERA, STREAM_LENS, pass_rng
 from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
 
 BB1D_DIMENSION = 1  # blur dimension of the GPU's Beam×Beam 1D estimate
@@ -32,7 +33,8 @@ class Backend(Protocol):
     needs_points: bool
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
-                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray: ...
+                    points: PointBatch | None = None, pass_index: int = 1,
+                    camera: PinholeCamera | None = None) -> np.ndarray: ...
 
     def close(self) -> None: ...
 
@@ -43,6 +45,15 @@ def pass_jitter(prepared: PreparedScene, pass_index: int) -> tuple[float, float]
         return (0.0, 0.0)
     dx, dy = pass_rng(prepared.settings.seed, pass_index, STREAM_CAMERA).random(2) - 0.5
     return (float(dx), float(dy))
+
+
+def pass_camera(prepared: PreparedScene, pass_index: int) -> PinholeCamera:
+    """The camera of pass i: the scene camera, or with a thin lens its pass's lens sample."""
+    camera = prepared.camera
+    if camera.lens_radius <= 0:
+        return camera
+    u, v = pass_rng(prepared.settings.seed, pass_index, STREAM_LENS).random(2)
+    return camera.with_lens_sample(float(u), float(v))
 
 
 @dataclass
@@ -96,7 +107,7 @@ class Renderer:
         radius = self.radius(pass_index)
         image = self.backend.render_pass(shot.beams, radius,
                                          pass_jitter(self.prepared, pass_index), shot.points,
-                                         pass_index)
+                                         pass_index, pass_camera(self.prepared, pass_index))
         t2 = time.perf_counter()
         finite = np.isfinite(image)
         if not finite.all():  # firewall: one NaN would poison the average forever

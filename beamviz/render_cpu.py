@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.camera import PinholeCamera
 from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
@@ -39,15 +40,18 @@ class CameraFrame:
 
 
 def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
-                 shade_surfaces: bool = True, march_offset: float = 0.5) -> CameraFrame:
-    """Trace the pixel rays of a pass: media, first surfaces, the ray-marched optical depth
-    of grid media (samples shifted by `march_offset` of a step), and (unless another stage
-    shades them) direct surface light."""
-    cam = prepared.camera
+                 shade_surfaces: bool = True, march_offset: float = 0.5,
+                 camera: PinholeCamera | None = None) -> CameraFrame:
+    """Trace the pixel rays of a pass (from `camera`, default the scene's): media, first
+    surfaces, the ray-marched optical depth of grid media (samples shifted by `march_offset`
+    of a step), and (unless another stage shades them) direct surface light."""
+    cam = prepared.camera if camera is None else camera
     media = prepared.media
     directions = cam.pixel_directions(jitter)
     origins = np.broadcast_to(cam.position, directions.shape)
-    w = walk(prepared, origins, directions, np.full(len(directions), prepared.camera_medium))
+    start = (prepared.camera_medium if cam is prepared.camera
+             else int(prepared.medium_at(cam.position[None])[0]))  # a lens point's medium
+    w = walk(prepared, origins, directions, np.full(len(directions), start))
     grid_depth = None
     if media.heterogeneous.any():
         grid_depth = march_table(media, origins, directions, w.end_t, step=march_step(media),
@@ -78,12 +82,14 @@ class CpuBackend:
         self.needs_points = self.estimator.needs_points
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
-                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray:
-        """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light."""
+                    points: PointBatch | None = None, pass_index: int = 1,
+                    camera: PinholeCamera | None = None) -> np.ndarray:
+        """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light, seen
+        from `camera` (default the scene's; a lens camera for depth of field)."""
         p = self.prepared
-        cam = p.camera
+        cam = p.camera if camera is None else camera
         rng = pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR)
-        frame = trace_camera(p, jitter, march_offset=float(rng.random()))
+        frame = trace_camera(p, jitter, march_offset=float(rng.random()), camera=cam)
         inputs = registry.EstimateInputs(
             cam.position, frame.directions, frame.walk, beams,
             points if points is not None else PointBatch.concatenate([]), p.media, radius,

@@ -19,6 +19,7 @@ import moderngl
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.camera import PinholeCamera
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import pack_beams
@@ -58,18 +59,20 @@ class GpuBackend:
         self.stage_seconds: dict[str, float] = defaultdict(float)
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
-                    points: PointBatch | None = None, pass_index: int = 1) -> np.ndarray:
-        """Image (H, W, 3) of one pass; `points` and `pass_index` are unused (beams only)."""
+                    points: PointBatch | None = None, pass_index: int = 1,
+                    camera: PinholeCamera | None = None) -> np.ndarray:
+        """Image (H, W, 3) of one pass seen from `camera` (default the scene's; a lens camera
+        for depth of field); `points` are unused (beams only)."""
         p = self.prepared
-        cam = p.camera
+        cam = p.camera if camera is None else camera
         clock = time.perf_counter
         gpu_surfaces = self.surface_pass.supported
         t0 = clock()
-        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces)
+        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam)
         t1 = clock()
         self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform)
         if self.grid is not None:
-            self.grid.upload(self.build_shadow_map(pass_index, radius))
+            self.grid.upload(self.build_shadow_map(pass_index, radius, cam))
             self.shadow_maps_built += 1
         self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
@@ -90,10 +93,11 @@ class GpuBackend:
             self.stage_seconds[stage] += seconds
         return medium + surface
 
-    def build_shadow_map(self, pass_index: int, radius: float) -> ShadowMapPass:
+    def build_shadow_map(self, pass_index: int, radius: float,
+                         camera: PinholeCamera) -> ShadowMapPass:
         """This pass's deep shadow map; its texels shrink with the radius (beamviz.hetero.dsm)."""
         s = self.prepared.settings
-        return build_map(self.prepared.media, self.prepared.camera, base=s.dsm_resolution,
+        return build_map(self.prepared.media, camera, base=s.dsm_resolution,
                          slices=s.dsm_slices, shrink=radius / s.radius,
                          rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP))
 

@@ -76,9 +76,9 @@ class _Table:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {_kind(value)}")
         if low is not None and value < low:
-            raise self.error(name, f"must be ≥ {low}, got {_kind(value)}")
+            raise self.error(name, f"must be ≥ {low}, got {_short(value)}")
         if value > high:
-            raise self.error(name, f"must be ≤ {high}, got {_kind(value)}")
+            raise self.error(name, f"must be ≤ {high}, got {_short(value)}")
         return value
 
     def boolean(self, name: str, default: Any = ...) -> bool:
@@ -120,6 +120,11 @@ class _Table:
         if unknown:
             known = ", ".join(sorted(self.used))
             raise self.error(unknown[0], f"unknown key (known keys here: {known})")
+
+
+def _short(value: int) -> str:
+    """An integer as text, or its size where printing it would be absurd (or fail)."""
+    return str(value) if value.bit_length() <= 64 else f"an integer of {value.bit_length()} bits"
 
 
 def _kind(value: Any) -> str:
@@ -188,7 +193,11 @@ def _camera(t: _Table) -> m.Camera:
     )
     if math.hypot(*cross) < 1e-9 * math.hypot(*view) * math.hypot(*up):
         raise t.error("up", "must not be parallel to the view direction (look_at - position)")
-    return m.Camera(position=position, look_at=look_at, up=up, fov=fov)
+    lens_radius = t.number("lens_radius", 0.0, low=0.0)
+    focus = (t.number("focus_distance", low=0.0, low_open=True) if t.has("focus_distance")
+             else None)
+    return m.Camera(position=position, look_at=look_at, up=up, fov=fov,
+                    lens_radius=lens_radius, focus_distance=focus)
 
 
 def _render(t: _Table) -> m.RenderSettings:

@@ -25,12 +25,16 @@ class Film:
 
 @dataclass(frozen=True)
 class Camera:
-    """Pinhole camera. `fov` is the vertical field of view in degrees."""
+    """Camera. `fov` is the vertical field of view in degrees. A thin lens of `lens_radius` m
+    (0: pinhole) focuses at `focus_distance` m along the view axis (default: the distance to
+    look_at)."""
 
     position: Vec3 = (0.0, 1.0, 4.0)
     look_at: Vec3 = (0.0, 1.0, 0.0)
     up: Vec3 = (0.0, 1.0, 0.0)
     fov: float = 40.0
+    lens_radius: float = 0.0
+    focus_distance: float | None = None
 
 
 @dataclass(frozen=True)

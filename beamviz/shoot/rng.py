@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 # Stream purposes, so the shooter, the camera jitter, camera-side estimator sampling and the
-# deep shadow map of one pass never share numbers.
-STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR, STREAM_SHADOW_MAP = 0, 1, 2, 3
+# deep shadow map and the lens sample of one pass never share numbers.
+STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR, STREAM_SHADOW_MAP, STREAM_LENS = 0, 1, 2, 3, 4
 
 
 def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:

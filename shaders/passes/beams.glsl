@@ -26,6 +26,7 @@
 #include "common/phase.glsl"
 #include "common/transmittance.glsl"
 #include "common/camera_depth.glsl"
+#include "common/camera_ray.glsl"
 
 // Guard band around the billboard, in pixels (theory.md 4.3): the rasterizer snaps vertices
 // to a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
@@ -49,7 +50,6 @@ layout(location = 8) in float in_grid;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;
-uniform vec3 u_forward;         // view direction
 uniform float u_pixel_angle;    // pixel footprint per metre of depth: 2 tan(fov/2) / height
 
 flat out vec3 v_dir;
@@ -100,11 +100,6 @@ void main() {
 
 #elif defined FRAGMENT_SHADER
 
-uniform vec3 u_forward;         // camera basis, eye-relative
-uniform vec3 u_right_scaled;    // right * tan(fov/2) * aspect
-uniform vec3 u_up_scaled;       // up * tan(fov/2)
-uniform vec2 u_jitter;          // sub-pixel offset in pixels (x right, y down the image)
-uniform vec2 u_size;            // image size in pixels
 uniform float u_radius;
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
 
@@ -132,11 +127,7 @@ void main() {
     return;
 #endif
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    // The same pixel ray as the CPU reference (beamviz/camera.py pixel_directions).
-    float row_from_top = u_size.y - gl_FragCoord.y;
-    float x = 2.0 * (gl_FragCoord.x + u_jitter.x) / u_size.x - 1.0;
-    float y = 1.0 - 2.0 * (row_from_top + u_jitter.y) / u_size.y;
-    vec3 w_c = normalize(u_forward + x * u_right_scaled + y * u_up_scaled);
+    vec3 w_c = pixel_ray(gl_FragCoord.xy);  // as the CPU reference builds it
 
     vec3 n = cross(w_c, v_dir);
     float sin2 = dot(n, n);  // from the cross product: accurate when nearly parallel
@@ -166,7 +157,8 @@ void main() {
     vec3 tau = camera_optical_depth(texel, t_closest) + v_sigma_t * v_closest;
     vec3 flux = v_flux;
 #ifdef GRID_MEDIA
-    vec2 image = vec2(gl_FragCoord.x + u_jitter.x, row_from_top + u_jitter.y) / u_size;
+    vec2 image = vec2(gl_FragCoord.x + u_jitter.x, u_size.y - gl_FragCoord.y + u_jitter.y)
+                 / u_size;
     tau += vec3(grid_optical_depth(image, t_closest));
     if (v_grid > 0.5) {  // sigma_s at the blur point
         vec3 uvw = (v_w0 + v_closest * v_dir - u_grid_min) / u_grid_size;

@@ -60,16 +60,8 @@ layout(std430, binding = TRIANGLE_BINDING) readonly buffer TriangleBlock {
     TriangleRecord triangles[];
 };
 
-uniform vec3 u_forward;         // camera basis, world axes (the eye is the origin)
-uniform vec3 u_right_scaled;    // right * tan(fov/2) * aspect
-uniform vec3 u_up_scaled;       // up * tan(fov/2)
-uniform vec2 u_jitter;          // sub-pixel offset in pixels (x right, y down the image)
-uniform vec2 u_size;            // image size in pixels
+#include "common/camera_ray.glsl"
 
 vec3 surface_pixel_ray(vec2 frag_xy) {
-    // frag_xy is a pixel centre (j + 0.5, GL row + 0.5); rows run up in GL, down in beamviz.
-    float row_from_top = u_size.y - frag_xy.y;
-    float x = 2.0 * (frag_xy.x + u_jitter.x) / u_size.x - 1.0;
-    float y = 1.0 - 2.0 * (row_from_top + u_jitter.y) / u_size.y;
-    return normalize(u_forward + x * u_right_scaled + y * u_up_scaled);
+    return pixel_ray(frag_xy);  // the CPU's pixel rays, thin lens included
 }

@@ -7,6 +7,7 @@ import moderngl
 import numpy as np
 
 from beamviz.camera import PinholeCamera
+from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
@@ -63,13 +64,9 @@ class BeamSplatPass:
         if self.count == 0:
             return
         values = {
+            **pixel_ray_uniforms(camera, jitter),
             "u_radius": radius,
-            "u_forward": tuple(camera.forward),
             "u_pixel_angle": 2.0 * camera.tan_half_fov / camera.height,
-            "u_right_scaled": tuple(camera.right * camera.tan_half_fov * camera.aspect),
-            "u_up_scaled": tuple(camera.up * camera.tan_half_fov),
-            "u_jitter": jitter,
-            "u_size": (float(camera.width), float(camera.height)),
             "u_layers": camera_textures.layers,
             "u_surface_distance": SURFACE_UNIT,
             "u_camera_depth": DEPTH_UNIT,

@@ -39,6 +39,7 @@ import moderngl
 import numpy as np
 
 from beamviz.camera import PinholeCamera
+from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, mat4_bytes, to_gl_rows
 from beamviz.raycast import MISS, RayEngine
@@ -720,11 +721,8 @@ class SurfacePass:
         self, program: moderngl.Program, camera: PinholeCamera, jitter: tuple[float, float]
     ) -> None:
         # The same pixel rays as camera.pixel_directions (and passes/beams.glsl).
-        _set(program, "u_forward", tuple(camera.forward))
-        _set(program, "u_right_scaled", tuple(camera.right * camera.tan_half_fov * camera.aspect))
-        _set(program, "u_up_scaled", tuple(camera.up * camera.tan_half_fov))
-        _set(program, "u_jitter", tuple(jitter))
-        _set(program, "u_size", (float(camera.width), float(camera.height)))
+        for name, value in pixel_ray_uniforms(camera, jitter).items():
+            _set(program, name, value)
 
     def execute(
         self,
