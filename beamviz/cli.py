@@ -109,6 +109,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--resume", type=Path, help="continue from this checkpoint")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    view = sub.add_parser("view", help="open the interactive viewer (glfw window)")
+    view.add_argument("scene", type=Path)
+    view.add_argument("--script", type=Path, help="timed input events (JSON lines), for tests")
+    view.add_argument("--save-dir", type=Path, default=Path("."),
+                      help="where the S key saves EXR + PNG")
+    view.add_argument("--width", type=_pixels)
+    view.add_argument("--height", type=_pixels)
+    view.add_argument("--beams-per-pass", type=_beam_count)
+    view.add_argument("--zoom", type=_positive_int, help="window pixels per film pixel")
+    view.add_argument("--max-passes", type=_positive_int)
+
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
     bench.add_argument("scene", type=Path, nargs="?", help="default: the bundled spotlight_fog")
     bench.add_argument("--size", type=_pixels, default=512, help="image side in pixels")
@@ -297,6 +308,14 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(args: argparse.Namespace) -> int:
+    from beamviz.viewer.app import run_viewer
+
+    return run_viewer(args.scene, width=args.width, height=args.height, script=args.script,
+                      save_dir=args.save_dir, beams_per_pass=args.beams_per_pass,
+                      zoom=args.zoom, max_passes=args.max_passes)
+
+
 def _bench(args: argparse.Namespace) -> int:
     from beamviz.bench import run_bench, run_dsm_bench
     from beamviz.resources import data_folder
@@ -323,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
-        commands = {"render": _render, "info": _info, "bench": _bench}
+        commands = {"render": _render, "info": _info, "bench": _bench, "view": _view}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)

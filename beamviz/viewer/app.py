@@ -21,23 +21,26 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from beamviz.beams import BeamBatch, PointBatch
 from beamviz.errors import BeamvizInputError
 from beamviz.gpu.context import GpuUnavailable
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.output.exr import write_exr
 from beamviz.output.png import write_png
+from beamviz.plan import plan_for
 from beamviz.render import Renderer, pass_jitter
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE, load_scene
 from beamviz.scene.prepare import PreparedScene, prepare
-from beamviz.shoot.shooter import ShotPass, shoot_pass
-from beamviz.viewer.controller import DEFAULT_GAMMA, PassTiming, ViewerController
+from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
+from beamviz.viewer.controller import DEFAULT_GAMMA, PassTiming, ViewerController, view_of
 from beamviz.viewer.display import DisplayPass
 from beamviz.viewer.font import font_atlas
 from beamviz.viewer.overlay import OverlayPass, compose
@@ -51,10 +54,31 @@ IDLE_WAIT_S = 0.1  # longest sleep between frames with nothing to do (the overla
 RESIZE_WAIT_S = 5.0  # a scripted resize gives up waiting for the window after this
 
 
+# -- the two halves of Renderer.run_pass ------------------------------------------------------
+# The viewer runs the shoot half in its worker thread and the rest on the main thread, so it
+# cannot call run_pass itself. These two functions are run_pass split at the shoot, line for
+# line; tests/viewer/test_app.py checks that together they give run_pass's image, average,
+# radius and counters, so a change to run_pass that is not made here fails that test.
+# (Once Renderer offers the split itself, both become one-line calls.)
+
+
+def shoot_half(prepared: PreparedScene, pass_index: int, *, needs_points: bool) -> ShotPass:
+    """`Renderer.run_pass`'s shoot: the light paths of pass `pass_index`, or an empty pass
+    where the plan says nothing in the scene scatters light."""
+    if plan_for(prepared).photon_beams.on:
+        return shoot_pass(prepared, pass_index, store_points=needs_points)
+    return ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
+
+
+def shoot_for_gpu(prepared: PreparedScene, pass_index: int) -> ShotPass:
+    """The worker's job for one pass: `shoot_half` for the GPU backend."""
+    return shoot_half(prepared, pass_index, needs_points=GpuBackend.needs_points)
+
+
 def accumulate_pass(renderer: Renderer, pass_index: int, shot: ShotPass,
                     shoot_seconds: float) -> tuple[np.ndarray, int]:
-    """Evaluate and accumulate pass `pass_index` from its beams: `Renderer.run_pass` after its
-    `shoot_pass` call, line for line (tests/viewer/test_app.py holds them equal).
+    """`Renderer.run_pass` after its shoot: evaluate pass `pass_index` from `shot` with the
+    renderer's backend, firewall it and add it to the running average.
 
     Returns the pass image and the number of non-finite pixels the firewall dropped.
     """
@@ -74,17 +98,15 @@ def accumulate_pass(renderer: Renderer, pass_index: int, shot: ShotPass,
     c = renderer.counters
     c.add("Shooter/light paths", shot.paths)
     c.add("Shooter/beams", len(shot.beams))
+    c.add("Shooter/volume photons", len(shot.points))
+    c.add("Beams/drawn", len(shot.beams))
+    c.add("Deep shadow maps/built", 0)  # as run_pass: no heterogeneous media yet
+    c.add("Surface photons/stored", 0)  # as run_pass: surfaces get direct light only
     c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
     c.add("Time/shoot s", shoot_seconds)
     c.add(f"Time/{renderer.backend.name} s", t2 - t1)
     renderer.last_radius = radius
     return image, dropped
-
-
-def shoot_for_gpu(prepared: PreparedScene, pass_index: int) -> ShotPass:
-    """The worker's job for one pass: `shoot_pass` as `Renderer.run_pass` calls it for the
-    GPU backend."""
-    return shoot_pass(prepared, pass_index, store_points=GpuBackend.needs_points)
 
 
 def _next_free_stem(folder: Path, stem: str) -> Path:
@@ -98,7 +120,7 @@ def _next_free_stem(folder: Path, stem: str) -> Path:
 class ViewerApp:
     """The window, the worker, the renderer of the current progression, and the loop."""
 
-    def __init__(self, scene: m.Scene, *, save_dir: Path, events: list[ScriptEvent] = (),
+    def __init__(self, scene: m.Scene, *, save_dir: Path, events: Sequence[ScriptEvent] = (),
                  zoom: int | None = None, visible: bool = True,
                  max_passes: int | None = None) -> None:
         from beamviz.viewer.window import Window  # glfw only once a window is wanted
@@ -128,6 +150,8 @@ class ViewerApp:
         self.worker = ShooterWorker(prepare, shoot_for_gpu, notify=self.window.wake,
                                     max_passes=max_passes)
         self.quit = False
+        self._dirty = True  # something changed since the last frame
+        self._last_frame = 0.0
         self._resize_target: tuple[tuple[int, int], float] | None = None
 
     # -- the loop --------------------------------------------------------------------------
@@ -141,7 +165,8 @@ class ViewerApp:
                     break
                 self._sync_worker()
                 did_pass = self._accumulate()
-                self._frame()
+                if did_pass or self._dirty or self._since_frame() >= IDLE_WAIT_S:
+                    self._frame()
                 if not did_pass and not self._script_ready():
                     self._handle(self.window.wait(IDLE_WAIT_S))
             return EXIT_OK
@@ -150,8 +175,12 @@ class ViewerApp:
         finally:
             self.close()
 
+    def _since_frame(self) -> float:
+        return time.perf_counter() - self._last_frame
+
     def _handle(self, events: list[tuple]) -> None:
         c = self.controller
+        self._dirty |= bool(events)
         for event in events:
             kind = event[0]
             if kind == "key":
@@ -186,8 +215,10 @@ class ViewerApp:
                 print(f"beamviz: warning: the window did not become {size[0]}x{size[1]}; "
                       f"it is {c.framebuffer[0]}x{c.framebuffer[1]}", file=sys.stderr)
             self._resize_target = None
-        while not self.quit and (event := self.player.due(c.progress.passes)) is not None:
+        while (not self.quit and not self.window.should_close
+               and (event := self.player.due(c.progress.passes)) is not None):
             action, value = event.action, event.value
+            self._dirty = True
             if action == "key":
                 self._command(c.key(value, event.mods))
             elif action == "mouse_drag":
@@ -257,14 +288,21 @@ class ViewerApp:
     def _release_renderer(self) -> None:
         backend = self.renderer.backend
         backend.close()
-        backend.shaders.clear()  # its programs: this context outlives many backends
+        shaders = getattr(backend, "shaders", None)
+        if shaders is not None:
+            shaders.clear()  # its programs: this context outlives many backends
         self.renderer = None
 
     def _frame(self) -> None:
+        """Draw and show a frame: after every pass and every input, and at least every
+        IDLE_WAIT_S (the overlay's clocks), but not more often, to leave the CPU to the
+        passes."""
         t0 = time.perf_counter()
         self.draw()
         self.window.swap()
-        self.controller.frame_done(time.perf_counter() - t0)
+        self._last_frame = time.perf_counter()
+        self._dirty = False
+        self.controller.frame_done(self._last_frame - t0)
 
     def draw(self) -> None:
         """Draw the current average and the overlay into the window's back buffer."""
@@ -291,7 +329,8 @@ class ViewerApp:
             return []
         mean = r.average.mean
         base = _next_free_stem(self.save_dir, Path(c.base.source).stem)
-        view = c.snapshot()
+        # The view is described from the scene the passes were computed in.
+        view = {**c.snapshot(), **view_of(r.prepared.scene), "passes": r.average.passes}
         settings = r.prepared.settings
         meta = {"scene": c.base.source, "seed": settings.seed, "passes": r.average.passes,
                 "beams_per_pass": settings.beams_per_pass, "radius": settings.radius,
@@ -306,9 +345,8 @@ class ViewerApp:
         write_png(png, shown)
         c.saved.append(exr)
         c.status = f"saved {exr.name} (+ .png, .json) after {r.average.passes} passes"
-        view = c.snapshot()
         view["files"] = {"exr": exr.name, "png": png.name}
-        view["passes"] = r.average.passes
+        view["saved"] = [str(path) for path in c.saved]
         self._write_json(sidecar, view)
         return [exr, png, sidecar]
 

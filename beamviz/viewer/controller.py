@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ ALPHA_MIN = 0.05
 BEAMS_RANGE = (1, 10_000_000)
 DEFAULT_GAMMA = 2.2  # with this gamma the display is exactly the sRGB PNG preview tonemap
 MIN_WINDOW_WIDTH = 512  # the default zoom makes the window at least this wide
+FPS_WINDOW_S = 2.0  # the fps shown counts the frames of the last this many seconds
 
 #: (keys, what they do), for the help overlay and docs/viewer.md.
 HELP: tuple[tuple[str, str], ...] = (
@@ -49,7 +50,7 @@ HELP: tuple[tuple[str, str], ...] = (
     ("E / shift+E", f"exposure +/- {EXPOSURE_STEP} EV"),
     ("G / shift+G", f"gamma +/- {GAMMA_STEP}"),
     ("A / shift+A", f"alpha +/- {ALPHA_STEP} (restarts)"),
-    ("B / shift+B", "beams per pass: double / halve (restarts)"),
+    ("B / shift+B", "photons per pass: double / halve (restarts)"),
     ("S", "save the average: EXR + PNG + JSON"),
     ("O", "overlay on/off"),
     ("H, F1", "this help"),
@@ -269,7 +270,11 @@ class ViewerController:
     # -- what the overlay shows --------------------------------------------------------------
 
     def fps(self) -> float:
-        times = self.frame_times
+        """Frames per second over the last FPS_WINDOW_S (at least the last two frames)."""
+        times = [t for t in self.frame_times if t >= self.frame_times[-1] - FPS_WINDOW_S] \
+            if self.frame_times else []
+        if len(times) < 2:
+            times = list(self.frame_times)[-2:]
         if len(times) < 2 or times[-1] <= times[0]:
             return 0.0
         return (len(times) - 1) / (times[-1] - times[0])
@@ -315,8 +320,6 @@ class ViewerController:
     def snapshot(self) -> dict[str, Any]:
         """The state as plain JSON types (script `dump`, the sidecar of a save)."""
         p = self.progress
-        cam = self.camera.to_scene()
-        render = self.scene().render
         return {
             "scene": self.base.source,
             "generation": self.generation,
@@ -326,13 +329,7 @@ class ViewerController:
             "cpu_passes": p.cpu_passes,
             "beams_total": p.beams_total,
             "radius": p.radius if p.passes else self.base.render.radius,
-            "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
-                       "up": list(cam.up), "fov": cam.fov},
-            "film": {"width": self.film[0], "height": self.film[1]},
-            "render": {"beams_per_pass": render.beams_per_pass, "radius": render.radius,
-                       "alpha": render.alpha, "seed": render.seed,
-                       "max_bounces": render.max_bounces, "kernel": render.kernel,
-                       "jitter": render.jitter},
+            **view_of(self.scene()),
             "zoom": self.zoom,
             "framebuffer": list(self.framebuffer),
             "exposure": self.exposure,
@@ -346,6 +343,18 @@ class ViewerController:
             "help": self.help_lines() if self.show_help else [],
             "saved": [str(path) for path in self.saved],
         }
+
+
+def view_of(scene: m.Scene) -> dict[str, Any]:
+    """What of `scene` a view changes -- camera, film, render settings -- as JSON types."""
+    cam, r = scene.camera, scene.render
+    return {
+        "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
+                   "up": list(cam.up), "fov": cam.fov},
+        "film": {"width": scene.film.width, "height": scene.film.height},
+        # Every render setting but the pass count (the view records the passes it holds).
+        "render": {f.name: getattr(r, f.name) for f in fields(r) if f.name != "passes"},
+    }
 
 
 def scene_with_view(scene: m.Scene, view: dict[str, Any]) -> m.Scene:

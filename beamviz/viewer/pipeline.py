@@ -116,7 +116,8 @@ class ShooterWorker:
                                        timeout)
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Ask the worker to finish its current step and end; join it."""
+        """Ask the worker to finish its current step and end; join it. `notify` is never
+        called once this has returned, even if the join timed out."""
         with self._cond:
             self._stopping = True
             self._cond.notify_all()
@@ -160,9 +161,15 @@ class ShooterWorker:
                     self.shot_passes = pass_index
                     next_pass = pass_index + 1
                     self._cond.notify_all()
-                self._notify()
+                    self._wake_main()
         except BaseException as exc:  # handed to the main thread by take()
             with self._cond:
                 self._error = exc
                 self._cond.notify_all()
+                self._wake_main()
+
+    def _wake_main(self) -> None:
+        """Call `notify` (with the lock held), unless `stop()` has begun: after it the window
+        that `notify` wakes may be gone."""
+        if not self._stopping:
             self._notify()

@@ -18,7 +18,6 @@ from collections import deque
 from typing import Any
 
 import glfw
-import moderngl
 
 from beamviz.gpu.context import create_window, destroy_window
 
@@ -57,7 +56,6 @@ class Window:
 
     def __init__(self, width: int, height: int, title: str, *, visible: bool = True) -> None:
         self.handle, self.ctx = create_window(width, height, title, visible=visible)
-        self.ctx: moderngl.Context
         glfw.swap_interval(0)  # the loop paces itself; a vsync wait would delay every pass
         self.events: deque[tuple[Any, ...]] = deque()
         self._button: str | None = None

@@ -1,0 +1,254 @@
+"""The viewer application: the same passes as the headless renderer, and the real window.
+
+The first test needs no display: `accumulate_pass` (the viewer's half of a pass) must give
+what `Renderer.run_pass` gives. The others run `python -m beamviz.viewer` under xvfb-run with a
+script (see conftest.py) and compare what it saved with a headless render of the same view:
+relative RMSE < 1e-6, i.e. equal up to the float32 rounding of the EXR.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from beamviz.output.exr import read_exr
+from beamviz.output.png import tonemap
+from beamviz.render import Renderer
+from beamviz.render_cpu import CpuBackend
+from beamviz.scene import model as m
+from beamviz.scene.load import load_scene
+from beamviz.scene.prepare import prepare
+from beamviz.viewer.app import accumulate_pass, shoot_half
+from tests.viewer.conftest import SCENE
+
+RMSE_TOL = 1e-6
+
+
+def relative_rmse(image: np.ndarray, reference: np.ndarray) -> float:
+    image, reference = np.asarray(image, np.float64), np.asarray(reference, np.float64)
+    return float(np.sqrt(np.mean((image - reference) ** 2) / np.mean(reference**2)))
+
+
+def _small_scene() -> m.Scene:
+    scene = load_scene(SCENE)
+    return replace(scene, film=m.Film(24, 16), render=replace(scene.render, beams_per_pass=200))
+
+
+def test_shoot_half_and_accumulate_pass_are_run_pass() -> None:
+    prepared = prepare(_small_scene())
+    headless = Renderer(prepared, CpuBackend(prepared))
+    viewer = Renderer(prepared, CpuBackend(prepared))
+    for i in (1, 2, 3):
+        expected = headless.run_pass(i)
+        shot = shoot_half(prepared, i, needs_points=viewer.backend.needs_points)
+        image, dropped = accumulate_pass(viewer, i, shot, shoot_seconds=0.0)
+        np.testing.assert_array_equal(image, expected)
+        assert dropped == 0
+    np.testing.assert_array_equal(viewer.average.mean, headless.average.mean)
+    assert viewer.last_radius == headless.last_radius
+    timeless = {k: v for k, v in headless.counters.values.items() if not k.startswith("Time/")}
+    assert {k: viewer.counters.values[k] for k in timeless} == timeless
+
+
+def _saved_view(run) -> tuple[np.ndarray, dict, Path]:
+    [exr] = run.saved()
+    pixels, meta = read_exr(exr)
+    view = json.loads(exr.with_suffix(".json").read_text())
+    assert meta["viewer"] == "yes"
+    assert int(meta["passes"]) == view["passes"]
+    return pixels, view, exr.with_suffix(".json")
+
+
+def test_saved_average_equals_headless_render(viewer, reference) -> None:
+    run = viewer([
+        {"after_pass": 3, "key": "S"},
+        {"after_pass": 3, "dump": "state.json"},
+        {"after_pass": 3, "quit": True},
+    ])
+    pixels, view, sidecar = _saved_view(run)
+    assert view["passes"] == 3
+    assert pixels.shape == (48, 64, 3)
+    scene = load_scene(SCENE)
+    assert view["camera"] == {"position": list(scene.camera.position),
+                              "look_at": list(scene.camera.look_at),
+                              "up": list(scene.camera.up), "fov": scene.camera.fov}
+    expected = reference(sidecar)
+    assert np.mean(expected) > 0  # the comparison is not between two black images
+    assert relative_rmse(pixels, expected) < RMSE_TOL
+
+    state = run.json("state.json")
+    assert state["passes"] == 3 and state["generation"] == 1
+    text = "\n".join(state["overlay"])
+    for needle in ("pass GPU 3", "photons/pass 500", "total beams", "elapsed", "radius",
+                   "alpha 0.80", "GL ", "CPU shoot", "CPU camera", "passes/s", "fps",
+                   "exposure +0.00 EV", "gamma 2.20"):
+        assert needle in text, f"{needle!r} missing from the overlay:\n{text}"
+    assert f"total beams {state['beams_total']}" in text
+    assert f"radius {state['radius']:.4g} m" in text
+    for stage in ("gl", "shoot", "camera"):
+        assert state["ms_per_pass"][stage] > 0
+
+
+def test_camera_drag_restarts_progression_and_matches_headless(viewer, reference) -> None:
+    run = viewer([
+        {"after_pass": 2, "dump": "before.json"},
+        {"after_pass": 2, "mouse_drag": [40, -15], "button": "left"},
+        {"after_pass": 0, "dump": "after.json"},
+        {"after_pass": 3, "key": "S"},
+        {"after_pass": 3, "quit": True},
+    ])
+    before, after = run.json("before.json"), run.json("after.json")
+    assert before["passes"] == 2 and before["generation"] == 1
+    assert after["passes"] == 0 and after["generation"] == 2
+    assert after["restart_reason"] == "camera orbit"
+    assert after["radius"] == load_scene(SCENE).render.radius  # back to r_1
+    assert after["camera"] != before["camera"]
+    pixels, view, sidecar = _saved_view(run)
+    assert view["camera"] == after["camera"] and view["passes"] == 3
+    assert relative_rmse(pixels, reference(sidecar)) < RMSE_TOL
+
+
+def test_settings_keys_exposure_gamma_and_saved_png(viewer, reference) -> None:
+    run = viewer([
+        {"after_pass": 1, "key": "E"},
+        {"after_pass": 1, "key": "E"},
+        {"after_pass": 1, "key": "shift+G"},
+        {"after_pass": 1, "dump": "display.json"},
+        {"after_pass": 1, "key": "shift+A"},
+        {"after_pass": 0, "key": "B"},
+        {"after_pass": 0, "dump": "settings.json"},
+        {"after_pass": 2, "key": "S"},
+        {"after_pass": 2, "quit": True},
+    ])
+    display, settings = run.json("display.json"), run.json("settings.json")
+    # Exposure and gamma change the display only; α and the beams per pass restart.
+    assert (display["exposure"], display["gamma"]) == (1.0, 2.1)
+    assert display["generation"] == 1 and display["passes"] >= 1
+    assert settings["render"]["alpha"] == 0.75 and settings["render"]["beams_per_pass"] == 1000
+    assert settings["generation"] == 3 and settings["passes"] == 0
+    assert "photons/pass 1000" in settings["overlay"][2]
+    pixels, _, sidecar = _saved_view(run)
+    assert relative_rmse(pixels, reference(sidecar)) < RMSE_TOL
+    # The PNG is the window's curve: the sRGB preview of (exposed, clamped)^(2.2/gamma).
+    png = np.asarray(Image.open(sidecar.with_suffix(".png")))
+    shown = np.clip(pixels.astype(np.float64) * 2.0, 0, 1) ** (2.2 / 2.1)
+    assert np.abs(png.astype(int) - tonemap(shown).astype(int)).max() <= 1
+
+
+def test_resize_resizes_the_film_and_restarts(viewer, reference) -> None:
+    run = viewer([
+        {"after_pass": 1, "resize": [400, 320]},
+        {"after_pass": 0, "dump": "resized.json"},
+        {"after_pass": 2, "key": "S"},
+        {"after_pass": 2, "quit": True},
+    ])
+    resized = run.json("resized.json")
+    assert resized["framebuffer"] == [400, 320] and resized["zoom"] == 8
+    assert resized["film"] == {"width": 50, "height": 40}
+    assert resized["generation"] == 2 and resized["restart_reason"] == "resize"
+    pixels, _, sidecar = _saved_view(run)
+    assert pixels.shape == (40, 50, 3)
+    assert relative_rmse(pixels, reference(sidecar)) < RMSE_TOL
+
+
+def test_reset_key_returns_to_the_scene_camera(viewer) -> None:
+    run = viewer([
+        {"after_pass": 1, "scroll": 3},
+        {"after_pass": 0, "key": "UP"},
+        {"after_pass": 0, "mouse_drag": [10, 5], "button": "right"},
+        {"after_pass": 1, "key": "R"},
+        {"after_pass": 0, "dump": "reset.json"},
+        {"after_pass": 0, "quit": True},
+    ])
+    state = run.json("reset.json")
+    cam = load_scene(SCENE).camera
+    assert state["camera"]["position"] == list(cam.position)
+    assert state["camera"]["look_at"] == list(cam.look_at)
+    assert state["generation"] == 5 and state["restart_reason"] == "camera reset"
+
+
+@pytest.mark.parametrize("ending", [{"close": True}, {"key": "ESCAPE"}])
+def test_closing_the_window_exits_cleanly(viewer, ending) -> None:
+    run = viewer([{"after_pass": 1, **ending}, {"after_pass": 1, "dump": "never.json"}])
+    assert run.returncode == 0, run.output
+    assert "Traceback" not in run.output, run.output
+    assert not (run.save_dir / "never.json").exists(), run.output
+
+
+def test_nothing_to_save_before_the_first_pass(viewer) -> None:
+    run = viewer([{"key": "S"}, {"dump": "state.json"}, {"quit": True}])
+    assert run.saved() == []
+    assert "nothing to save yet" in run.json("state.json")["overlay"][-1]
+
+
+def _text_mask(image: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Pixels in box (left, top, right, bottom) with a channel above TEXT_LEVEL: under an
+    overlay panel (62% black) the image itself stays below 255 * 0.38 = 97, so there these
+    are text pixels (the glyphs' antialiased edges included)."""
+    left, top, right, bottom = box
+    return image[top:bottom, left:right].max(axis=2) > TEXT_LEVEL
+
+
+TEXT_LEVEL = 110
+
+
+def _text_rows(mask: np.ndarray) -> int:
+    """Number of bands of consecutive pixel rows that hold text (lines of text)."""
+    rows = mask.any(axis=1).astype(int)
+    return int(np.sum(np.diff(np.concatenate([[0], rows])) == 1))
+
+
+def test_overlay_screenshot_has_text(viewer) -> None:
+    run = viewer([
+        {"after_pass": 2, "key": "H"},
+        {"after_pass": 2, "screenshot": "overlay.png"},
+        {"after_pass": 2, "key": "O"},
+        {"after_pass": 2, "screenshot": "bare.png"},
+        {"after_pass": 2, "quit": True},
+    ])
+    shot = np.asarray(Image.open(run.save_dir / "overlay.png").convert("RGB"))
+    bare = np.asarray(Image.open(run.save_dir / "bare.png").convert("RGB"))
+    assert shot.shape == bare.shape == (384, 512, 3)
+    stats_box = (8, 8, 340, 125)  # inside the stats panel, top left: 7 lines of 17 pixels
+    help_box = (8, 140, 380, 380)  # inside the help panel below it: 15 lines
+    stats, help_text = _text_mask(shot, stats_box), _text_mask(shot, help_box)
+    assert stats.sum() > 1000 and help_text.sum() > 1000
+    assert _text_rows(stats) == 7
+    assert _text_rows(help_text) >= 13  # the last line may run past the window's bottom edge
+    # The panel darkens the image behind the text to 38% (O hides the overlay).
+    left, top, right, bottom = stats_box
+    behind = ~stats
+    shown = shot[top:bottom, left:right][behind].astype(float)
+    plain = bare[top:bottom, left:right][behind].astype(float)
+    assert plain.max() > TEXT_LEVEL  # the bright cone is there, under the panel
+    assert shown.mean() < 0.5 * plain.mean()
+
+
+def test_no_display_is_exit_status_3_with_one_line(monkeypatch, capsys, tmp_path) -> None:
+    from beamviz.viewer.app import EXIT_NO_DISPLAY, run_viewer
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert run_viewer(SCENE, save_dir=tmp_path) == EXIT_NO_DISPLAY
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "DISPLAY" in err and "xvfb-run" in err
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"width": 0}, "--width must be in"),
+    ({"zoom": 0}, "--zoom must be"),
+    ({"save_dir": Path("/nonexistent/folder")}, "does not exist"),
+    ({"script": Path("/nonexistent/script.jsonl")}, "cannot read the script"),
+])
+def test_bad_options_are_input_errors(options, message, tmp_path) -> None:
+    from beamviz.errors import BeamvizInputError
+    from beamviz.viewer.app import run_viewer
+
+    options.setdefault("save_dir", tmp_path)
+    with pytest.raises(BeamvizInputError, match=message):
+        run_viewer(SCENE, **options)
