@@ -10,7 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.scene.prepare import DIFFUSE, PreparedScene
+from beamviz.scene.prepare import (
+    DIELECTRIC,
+    DIFFUSE,
+    LIGHT_DIRECTIONAL,
+    LIGHT_POINT,
+    LIGHT_SPOT,
+    MIRROR,
+    PreparedScene,
+)
 
 
 @dataclass(frozen=True)
@@ -28,6 +36,9 @@ class Plan:
     surface_direct_light: Effect
     medium_attenuation: Effect
     heterogeneous_media: Effect
+    shadow_maps: Effect
+    depth_of_field: Effect
+    surface_photons: Effect
 
     def stages(self) -> dict[str, Effect]:
         return dict(self.__dict__)
@@ -82,4 +93,19 @@ def plan_for(prepared: PreparedScene) -> Plan:
                            f"{s.dsm_slices} slices on the GPU")
               if grids else
               Effect(False, "every medium is homogeneous: no deep shadow maps are built"))
-    return Plan(beams, multi, surface, atten, hetero)
+    kinds = {LIGHT_POINT: "point: cube map", LIGHT_SPOT: "spot: perspective map",
+             LIGHT_DIRECTIONAL: "directional: orthographic map"}
+    if surface.on:
+        needed = sorted({kinds[int(k)] for k in prepared.lights.kind})
+        shadows = Effect(True, f"one per light on the GPU ({'; '.join(needed)})")
+    else:
+        shadows = Effect(False, "no diffuse surface receives direct light")
+    cam = prepared.camera
+    dof = (Effect(True, f"thin lens of radius {cam.lens_radius:g} m focused at "
+                        f"{cam.focus_distance:g} m, one lens sample per pass")
+           if cam.lens_radius > 0 else Effect(False, "pinhole camera (lens_radius = 0)"))
+    specular = int(np.sum(np.isin(prepared.surfaces.kind, (MIRROR, DIELECTRIC))))
+    photons = Effect(False, "indirect light on surfaces is not simulated yet"
+                            + (f" ({diffuse} diffuse surface(s) could receive it)"
+                               if diffuse and (beams.on or specular) else ""))
+    return Plan(beams, multi, surface, atten, hetero, shadows, dof, photons)

@@ -659,3 +659,25 @@ def test_block_layouts_match_the_driver(gpu_ctx: moderngl.Context, shaders: Shad
         assert stride == PLANE_DTYPE.itemsize
     finally:
         surface_pass.release()
+
+
+def test_no_shadow_maps_without_diffuse_surfaces(gpu_ctx):
+    """The plan's shadow_maps stage: a scene with only specular surfaces builds none, and
+    still renders its medium."""
+    import copy
+
+    from beamviz.render import Renderer
+    from beamviz.render_gpu import GpuBackend
+    from tests.scenes import FOG_BOX
+
+    data = copy.deepcopy(FOG_BOX)
+    data["shape"] = [{"type": "sphere", "center": [0.0, -1.0, 0.0], "radius": 0.5,
+                      "material": {"type": "mirror"}}]
+    prepared = prepare(scene_from_dict(data))
+    renderer = Renderer(prepared, GpuBackend(prepared, gpu_ctx))
+    try:
+        assert renderer.backend.surface_pass.shadow_maps == ()
+        renderer.run(1)
+    finally:
+        renderer.close()
+    assert np.all(np.isfinite(renderer.image)) and renderer.image.max() > 0

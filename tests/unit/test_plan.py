@@ -19,10 +19,10 @@ from tests.scenes import FOG_BOX
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 # Expected plan of every bundled scene: (beams, multiple scattering, surface light,
-# attenuation, heterogeneous).
+# attenuation, heterogeneous, shadow maps, depth of field, surface photons).
 EXPECTED = {
-    "spotlight_fog": (True, True, True, True, False),
-    "smoke_shaft": (True, True, True, True, True),
+    "spotlight_fog": (True, True, True, True, False, True, False, False),
+    "smoke_shaft": (True, True, True, True, True, True, False, False),
 }
 
 
@@ -82,6 +82,27 @@ def test_single_scattering_plan():
     assert "max_bounces = 0" in plan.multiple_scattering.why
     assert not plan.surface_direct_light.on
     assert not plan.heterogeneous_media.on
+
+
+def test_specular_only_scene_builds_no_shadow_maps_and_stores_no_surface_photons():
+    data = copy.deepcopy(FOG_BOX)
+    data["shape"] = [{"type": "sphere", "center": [0.0, -1.0, 0.0], "radius": 0.5,
+                      "material": {"type": "mirror"}}]
+    prepared = prepare(scene_from_dict(data))
+    plan = plan_for(prepared)
+    assert not plan.surface_direct_light.on and not plan.shadow_maps.on
+    assert not plan.surface_photons.on
+    renderer = Renderer(prepared, CpuBackend(prepared))
+    renderer.run(1)
+    assert renderer.counters.values["Surface photons/stored"] == 0
+
+
+def test_depth_of_field_plan():
+    data = copy.deepcopy(FOG_BOX)
+    data["camera"].update(lens_radius=0.05, focus_distance=2.0)
+    plan = plan_for(prepare(scene_from_dict(data)))
+    assert plan.depth_of_field.on and "0.05" in plan.depth_of_field.why
+    assert not plan_for(prepare(scene_from_dict(FOG_BOX))).depth_of_field.on
 
 
 def test_unknown_forced_stage_is_refused():

@@ -623,9 +623,10 @@ class SurfacePass:
         self.region_block = ctx.buffer(reserve=max(len(regions), 1) * REGION_RECORD_DTYPE.itemsize)
         self._upload_positions(cam.position)
 
-        # Shadow maps, once: the scene and its lights do not move.
+        # Shadow maps, once: the scene and its lights do not move; none where no diffuse
+        # surface can receive direct light (the plan's shadow_maps stage).
         self.shadow_maps: tuple[ShadowMap, ...] = ()
-        if self.supported:
+        if self.supported and bool(np.any(prepared.surfaces.kind == DIFFUSE)):
             max_texture = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
             self.shadow_maps = tuple(
                 _build_shadow_map(
