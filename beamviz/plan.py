@@ -95,7 +95,10 @@ def plan_for(prepared: PreparedScene) -> Plan:
               Effect(False, "every medium is homogeneous: no deep shadow maps are built"))
     kinds = {LIGHT_POINT: "point: cube map", LIGHT_SPOT: "spot: perspective map",
              LIGHT_DIRECTIONAL: "directional: orthographic map"}
-    if surface.on:
+    if surface.on and grids:
+        shadows = Effect(False, "grid media: surfaces are shaded by CPU shadow rays through "
+                                "the ray-marched grid")
+    elif surface.on:
         needed = sorted({kinds[int(k)] for k in prepared.lights.kind})
         shadows = Effect(True, f"one per light on the GPU ({'; '.join(needed)})")
     else:
