@@ -56,6 +56,18 @@ def pass_camera(prepared: PreparedScene, pass_index: int) -> PinholeCamera:
     return camera.with_lens_sample(float(u), float(v))
 
 
+def shoot_for_pass(prepared: PreparedScene, pass_index: int, *, needs_points: bool,
+                   shoot: bool | None = None) -> ShotPass:
+    """The light paths of pass i (a pure function of the scene, seed and i, safe to run on a
+    worker thread), or an empty pass where the plan (or `shoot = False`) says nothing in
+    the scene scatters light."""
+    if shoot is None:
+        shoot = plan_for(prepared).photon_beams.on
+    if shoot:
+        return shoot_pass(prepared, pass_index, store_points=needs_points)
+    return ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
+
+
 @dataclass
 class Counters:
     """Named counters in `Category/Name` form (pbrt style), printed in the summary."""
@@ -99,10 +111,13 @@ class Renderer:
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
         t0 = time.perf_counter()
-        if self.shoot:
-            shot = shoot_pass(self.prepared, pass_index, store_points=self.backend.needs_points)
-        else:  # the plan: nothing in the scene scatters light, so no light paths are traced
-            shot = ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
+        shot = shoot_for_pass(self.prepared, pass_index, needs_points=self.backend.needs_points,
+                              shoot=self.shoot)
+        return self.accumulate(pass_index, shot, time.perf_counter() - t0)
+
+    def accumulate(self, pass_index: int, shot: ShotPass, shoot_seconds: float) -> np.ndarray:
+        """Evaluate pass `pass_index` from its shot (`shoot_for_pass`, possibly made on
+        another thread), firewall it and add it to the running average; returns the image."""
         t1 = time.perf_counter()
         radius = self.radius(pass_index)
         image = self.backend.render_pass(shot.beams, radius,
@@ -122,7 +137,7 @@ class Renderer:
         c.values["Deep shadow maps/built"] = getattr(self.backend, "shadow_maps_built", 0)
         c.add("Surface photons/stored", 0)  # surfaces get direct light only
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
-        c.add("Time/shoot s", t1 - t0)
+        c.add("Time/shoot s", shoot_seconds)
         c.add(f"Time/{self.backend.name} s", t2 - t1)
         self.last_radius = radius
         return image

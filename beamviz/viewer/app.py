@@ -9,7 +9,7 @@ It owns the schedule, not the passes. Per loop iteration, on the main thread:
    pass 1, 2, ... with `shoot_pass` -- the headless renderer's own shooter;
 3. take the next shot pass, if one is ready, and evaluate it with `GpuBackend.render_pass`
    with `Renderer.radius(i)` and `pass_jitter(prepared, i)`, then add it to
-   `Renderer.average` (`accumulate_pass`, which mirrors `Renderer.run_pass` after the shoot);
+   `Renderer.average` (`Renderer.accumulate`, the half of `Renderer.run_pass` after the shoot);
 4. draw the average (viewer/display.py) and the overlay (viewer/overlay.py), swap.
 
 So the image after N passes of a camera is the headless `Renderer(...).run(N)` image of that
@@ -27,19 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
 from beamviz.errors import BeamvizInputError
 from beamviz.gpu.context import GpuUnavailable
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.output.exr import write_exr
 from beamviz.output.png import write_png
-from beamviz.plan import plan_for
-from beamviz.render import Renderer, pass_jitter
+from beamviz.render import Renderer, shoot_for_pass
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE, load_scene
 from beamviz.scene.prepare import PreparedScene, prepare
-from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
+from beamviz.shoot.shooter import ShotPass
 from beamviz.viewer.controller import DEFAULT_GAMMA, PassTiming, ViewerController, view_of
 from beamviz.viewer.display import DisplayPass
 from beamviz.viewer.font import font_atlas
@@ -54,59 +52,13 @@ IDLE_WAIT_S = 0.1  # longest sleep between frames with nothing to do (the overla
 RESIZE_WAIT_S = 5.0  # a scripted resize gives up waiting for the window after this
 
 
-# -- the two halves of Renderer.run_pass ------------------------------------------------------
-# The viewer runs the shoot half in its worker thread and the rest on the main thread, so it
-# cannot call run_pass itself. These two functions are run_pass split at the shoot, line for
-# line; tests/viewer/test_app.py checks that together they give run_pass's image, average,
-# radius and counters, so a change to run_pass that is not made here fails that test.
-# (Once Renderer offers the split itself, both become one-line calls.)
-
-
-def shoot_half(prepared: PreparedScene, pass_index: int, *, needs_points: bool) -> ShotPass:
-    """`Renderer.run_pass`'s shoot: the light paths of pass `pass_index`, or an empty pass
-    where the plan says nothing in the scene scatters light."""
-    if plan_for(prepared).photon_beams.on:
-        return shoot_pass(prepared, pass_index, store_points=needs_points)
-    return ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
+# The viewer runs the headless renderer's two halves of a pass apart: `shoot_for_pass` in its
+# worker thread, `Renderer.accumulate` on the main thread.
 
 
 def shoot_for_gpu(prepared: PreparedScene, pass_index: int) -> ShotPass:
-    """The worker's job for one pass: `shoot_half` for the GPU backend."""
-    return shoot_half(prepared, pass_index, needs_points=GpuBackend.needs_points)
-
-
-def accumulate_pass(renderer: Renderer, pass_index: int, shot: ShotPass,
-                    shoot_seconds: float) -> tuple[np.ndarray, int]:
-    """`Renderer.run_pass` after its shoot: evaluate pass `pass_index` from `shot` with the
-    renderer's backend, firewall it and add it to the running average.
-
-    Returns the pass image and the number of non-finite pixels the firewall dropped.
-    """
-    t1 = time.perf_counter()
-    radius = renderer.radius(pass_index)
-    image = renderer.backend.render_pass(shot.beams, radius,
-                                         pass_jitter(renderer.prepared, pass_index), shot.points,
-                                         pass_index)
-    t2 = time.perf_counter()
-    finite = np.isfinite(image)
-    dropped = 0
-    if not finite.all():  # firewall: one NaN would poison the average forever
-        dropped = int((~finite).sum())
-        renderer.counters.add("Firewall/non-finite pixels dropped", dropped)
-        image = np.where(finite, image, 0.0)
-    renderer.average.add(image)
-    c = renderer.counters
-    c.add("Shooter/light paths", shot.paths)
-    c.add("Shooter/beams", len(shot.beams))
-    c.add("Shooter/volume photons", len(shot.points))
-    c.add("Beams/drawn", len(shot.beams))
-    c.add("Deep shadow maps/built", 0)  # as run_pass: no heterogeneous media yet
-    c.add("Surface photons/stored", 0)  # as run_pass: surfaces get direct light only
-    c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
-    c.add("Time/shoot s", shoot_seconds)
-    c.add(f"Time/{renderer.backend.name} s", t2 - t1)
-    renderer.last_radius = radius
-    return image, dropped
+    """The worker's job for one pass: the headless renderer's shoot for the GPU backend."""
+    return shoot_for_pass(prepared, pass_index, needs_points=GpuBackend.needs_points)
 
 
 def _next_free_stem(folder: Path, stem: str) -> Path:
@@ -258,9 +210,11 @@ class ViewerApp:
         backend = renderer.backend
         assert result.pass_index == renderer.average.passes + 1, "passes arrive in order"
         before = dict(backend.stage_seconds)
+        dropped_before = renderer.counters.values["Firewall/non-finite pixels dropped"]
         t0 = time.perf_counter()
-        _, dropped = accumulate_pass(renderer, result.pass_index, result.shot,
-                                     result.shoot_seconds)
+        renderer.accumulate(result.pass_index, result.shot, result.shoot_seconds)
+        dropped = int(renderer.counters.values["Firewall/non-finite pixels dropped"]
+                      - dropped_before)
         self.display.upload(renderer.average.mean)
         t1 = time.perf_counter()
         delta = {k: backend.stage_seconds[k] - before.get(k, 0.0) for k in backend.stage_seconds}

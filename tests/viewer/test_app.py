@@ -1,9 +1,10 @@
 """The viewer application: the same passes as the headless renderer, and the real window.
 
-The first test needs no display: `accumulate_pass` (the viewer's half of a pass) must give
-what `Renderer.run_pass` gives. The others run `python -m beamviz.viewer` under xvfb-run with a
-script (see conftest.py) and compare what it saved with a headless render of the same view:
-relative RMSE < 1e-6, i.e. equal up to the float32 rounding of the EXR.
+The first test needs no display: the viewer's split pass (`shoot_for_gpu` in the worker, then
+`Renderer.accumulate`) must give what `Renderer.run_pass` gives. The others run
+`python -m beamviz.viewer` under xvfb-run with a script (see conftest.py) and compare what
+it saved with a headless render of the same view: relative RMSE < 1e-6, i.e. equal up to the
+float32 rounding of the EXR.
 """
 
 from __future__ import annotations
@@ -18,12 +19,11 @@ from PIL import Image
 
 from beamviz.output.exr import read_exr
 from beamviz.output.png import tonemap
-from beamviz.render import Renderer
+from beamviz.render import Renderer, shoot_for_pass
 from beamviz.render_cpu import CpuBackend
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
-from beamviz.viewer.app import accumulate_pass, shoot_half
 from tests.viewer.conftest import SCENE
 
 RMSE_TOL = 1e-6
@@ -39,16 +39,15 @@ def _small_scene() -> m.Scene:
     return replace(scene, film=m.Film(24, 16), render=replace(scene.render, beams_per_pass=200))
 
 
-def test_shoot_half_and_accumulate_pass_are_run_pass() -> None:
+def test_split_pass_is_run_pass() -> None:
     prepared = prepare(_small_scene())
     headless = Renderer(prepared, CpuBackend(prepared))
     viewer = Renderer(prepared, CpuBackend(prepared))
     for i in (1, 2, 3):
         expected = headless.run_pass(i)
-        shot = shoot_half(prepared, i, needs_points=viewer.backend.needs_points)
-        image, dropped = accumulate_pass(viewer, i, shot, shoot_seconds=0.0)
+        shot = shoot_for_pass(prepared, i, needs_points=viewer.backend.needs_points)
+        image = viewer.accumulate(i, shot, shoot_seconds=0.0)
         np.testing.assert_array_equal(image, expected)
-        assert dropped == 0
     np.testing.assert_array_equal(viewer.average.mean, headless.average.mean)
     assert viewer.last_radius == headless.last_radius
     timeless = {k: v for k, v in headless.counters.values.items() if not k.startswith("Time/")}
