@@ -88,17 +88,14 @@ def plan_for(prepared: PreparedScene) -> Plan:
              if attenuating else Effect(False, "no medium attenuates"))
     grids = [n for n, h in zip(names, media.heterogeneous, strict=True) if h]
     s = prepared.settings
-    hetero = (Effect(True, f"grid media {', '.join(grids)}: delta tracking, a "
-                           f"{s.dsm_resolution}-texel progressive deep shadow map with "
-                           f"{s.dsm_slices} slices on the GPU")
+    hetero = (Effect(True, f"grid media {', '.join(grids)}: delta tracking; progressive deep "
+                           f"shadow maps on the GPU ({s.dsm_resolution} texels, "
+                           f"{s.dsm_slices} slices) for the camera and each light")
               if grids else
               Effect(False, "every medium is homogeneous: no deep shadow maps are built"))
     kinds = {LIGHT_POINT: "point: cube map", LIGHT_SPOT: "spot: perspective map",
              LIGHT_DIRECTIONAL: "directional: orthographic map"}
-    if surface.on and grids:
-        shadows = Effect(False, "grid media: surfaces are shaded by CPU shadow rays through "
-                                "the ray-marched grid")
-    elif surface.on:
+    if surface.on:
         needed = sorted({kinds[int(k)] for k in prepared.lights.kind})
         shadows = Effect(True, f"one per light on the GPU ({'; '.join(needed)})")
     else:

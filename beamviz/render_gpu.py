@@ -4,10 +4,11 @@ the surfaces and rasterizes the beams.
 Per pass: the camera rays' medium boundaries and optical depth are traced on the CPU (the
 course's hybrid "CPU camera tracing" stage) and uploaded per pixel; the surface pass
 rasterizes the surfaces (visible distance, direct light with shadow maps and transmittance
-on both legs); the beams are packed eye-relative into a reused instance buffer and the splat
+on both legs: analytic through homogeneous media, light-space deep shadow maps through
+grids); the beams are packed eye-relative into a reused instance buffer and the splat
 pass draws them, occluded by the surface distance, into an RGBA32F target; the targets are
 read back and added to the float64 running sum. Scenes whose surface lighting the GPU cannot
-do (media bounded by meshes, grid media) keep the CPU's surface shading.
+do (media bounded by meshes) keep the CPU's surface shading.
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
+from beamviz.hetero.light_maps import build_light_maps
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
-from beamviz.shoot.rng import STREAM_SHADOW_MAP, pass_rng
+from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
 
 
 class GpuBackend:
@@ -54,6 +56,7 @@ class GpuBackend:
                                        grid=self.grid)
         self.shadow_maps_built = 0
         self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
+        self.surface_pass.grid = self.grid
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
@@ -74,6 +77,12 @@ class GpuBackend:
         if self.grid is not None:
             self.grid.upload(self.build_shadow_map(pass_index, radius, cam))
             self.shadow_maps_built += 1
+            if gpu_surfaces:
+                s = p.settings
+                self.grid.upload_light_maps(build_light_maps(
+                    p.media, p.lights, base=s.dsm_resolution, slices=s.dsm_slices,
+                    shrink=radius / s.radius,
+                    rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS)))
         self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
         self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)

@@ -8,6 +8,7 @@ import moderngl
 import numpy as np
 
 from beamviz.hetero.dsm import ShadowMapPass
+from beamviz.hetero.light_maps import MODE_POINT, LightMap
 from beamviz.scene.prepare import PreparedScene
 
 
@@ -37,6 +38,8 @@ class GridTextures:
         self.grid_size = media.grid_max[self.medium] - self.grid_min
         self.depth: moderngl.Texture3D | None = None
         self.map: ShadowMapPass | None = None
+        self.light_textures: list[moderngl.Texture3D] = []
+        self.light_maps: tuple[LightMap, ...] = ()
 
     def upload(self, shadow_map: ShadowMapPass) -> None:
         tau = np.ascontiguousarray(shadow_map.tau[:, ::-1], np.float32)  # rows bottom-first
@@ -49,6 +52,46 @@ class GridTextures:
             self.depth.repeat_x = self.depth.repeat_y = self.depth.repeat_z = False
         self.depth.write(tau.tobytes())
         self.map = shadow_map
+
+    def upload_light_maps(self, maps: tuple[LightMap, ...]) -> None:
+        """This pass's light-space maps (one per light), for the surfaces' light legs."""
+        for i, light_map in enumerate(maps):
+            tau = np.ascontiguousarray(light_map.tau, np.float32)  # (S + 1, V, U): x fastest
+            size = (tau.shape[2], tau.shape[1], tau.shape[0])
+            if i >= len(self.light_textures) or self.light_textures[i].size != size:
+                texture = self.ctx.texture3d(size, 1, dtype="f4")
+                texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                texture.repeat_x = light_map.mode == MODE_POINT  # longitude wraps around
+                texture.repeat_y = texture.repeat_z = False
+                if i < len(self.light_textures):
+                    self.light_textures[i].release()
+                    self.light_textures[i] = texture
+                else:
+                    self.light_textures.append(texture)
+            self.light_textures[i].write(tau.tobytes())
+        self.light_maps = maps
+
+    def light_map_uniforms(self) -> dict:
+        """Per-light uniform arrays (moderngl takes a one-element array as a plain value)."""
+        maps = self.light_maps
+        arrays = {
+            "u_light_mode": [m.mode for m in maps],
+            "u_light_axis": [tuple(m.axis) for m in maps],
+            "u_light_tangent": [tuple(m.tangent) for m in maps],
+            "u_light_bitangent": [tuple(m.bitangent) for m in maps],
+            "u_light_scale": [m.scale for m in maps],
+            "u_light_far": [m.far for m in maps],
+            "u_light_jitter": [m.jitter for m in maps],
+        }
+        return {k: v[0] if len(v) == 1 else v for k, v in arrays.items()}
+
+    def bind_camera_map(self, unit: int) -> None:
+        assert self.depth is not None
+        self.depth.use(unit)
+
+    def bind_light_maps(self, first_unit: int) -> None:
+        for i, texture in enumerate(self.light_textures):
+            texture.use(first_unit + i)
 
     def uniforms(self, eye: np.ndarray) -> dict:
         assert self.map is not None, "upload() a shadow map first"
@@ -66,5 +109,7 @@ class GridTextures:
 
     def release(self) -> None:
         self.density.release()
+        for texture in self.light_textures:
+            texture.release()
         if self.depth is not None:
             self.depth.release()

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 # Stream purposes, so the shooter, the camera jitter, camera-side estimator sampling and the
-# deep shadow map and the lens sample of one pass never share numbers.
+# deep shadow maps and the lens sample of one pass never share numbers.
 STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR, STREAM_SHADOW_MAP, STREAM_LENS = 0, 1, 2, 3, 4
+STREAM_LIGHT_MAPS = 5
 
 
 def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:

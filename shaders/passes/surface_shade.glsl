@@ -37,6 +37,9 @@ void main() {
 #if REGION_COUNT > 0
 #include "passes/surface_media.glsl"
 #endif
+#ifdef GRID_MEDIA
+#include "passes/surface_grid.glsl"
+#endif
 
 layout(binding = DISTANCE_UNIT) uniform sampler2D u_distance;  // r: distance to the surface
 layout(binding = TRIANGLE_UNIT) uniform sampler2D u_triangle;  // r: its triangle index
@@ -98,10 +101,18 @@ void main() {
 #else
         vec3 tau = vec3(0.0);
 #endif
+#ifdef GRID_MEDIA
+        tau += vec3(light_grid_depth(i, origin, lights[i].position));
+#endif
         irradiance += lights[i].intensity * (cos_theta * falloff) * exp_neg(tau);
     }
-    vec3 radiance = record.albedo * INV_PI * irradiance
-                  * exp_neg(camera_optical_depth(texel, t));
+    vec3 camera_tau = camera_optical_depth(texel, t);
+#ifdef GRID_MEDIA
+    vec2 image = vec2(gl_FragCoord.x + u_jitter.x, u_size.y - gl_FragCoord.y + u_jitter.y)
+                 / u_size;
+    camera_tau += vec3(grid_optical_depth(image, t));
+#endif
+    vec3 radiance = record.albedo * INV_PI * irradiance * exp_neg(camera_tau);
 #ifndef BEAMVIZ_DEBUG
     if (any(isnan(radiance)) || any(isinf(radiance))) {
         radiance = vec3(0.0);  // firewall: a non-finite pixel never reaches the estimate

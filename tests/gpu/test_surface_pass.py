@@ -544,14 +544,15 @@ def test_mesh_bounded_medium_is_unsupported(
         surface_pass.release()
 
 
-def test_heterogeneous_medium_is_unsupported() -> None:
+def test_grid_media_leave_the_analytic_regions_to_the_light_maps() -> None:
+    """A grid medium's box is no analytic region (its σt varies; the light-space deep shadow
+    maps carry it), while the homogeneous media keep theirs."""
     prepared = prepare(point_box_fog())
-    if not hasattr(prepared.media, "heterogeneous"):
-        pytest.skip("this scene model has no heterogeneous media")
+    regions, reason = medium_regions(prepared)
+    assert reason is None and regions
     media = dataclasses.replace(prepared.media, heterogeneous=np.ones(prepared.media.count, bool))
     regions, reason = medium_regions(dataclasses.replace(prepared, media=media))
-    assert regions == ()
-    assert reason is not None and "heterogeneous" in reason and "'fog'" in reason
+    assert reason is None and regions == ()
 
 
 def test_opaque_mesh_with_camera_outside_is_supported(tmp_path: Path) -> None:

@@ -22,7 +22,7 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 # attenuation, heterogeneous, shadow maps, depth of field, surface photons).
 EXPECTED = {
     "spotlight_fog": (True, True, True, True, False, True, False, False),
-    "smoke_shaft": (True, True, True, True, True, False, False, False),
+    "smoke_shaft": (True, True, True, True, True, True, False, False),
 }
 
 

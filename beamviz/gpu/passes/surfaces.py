@@ -40,6 +40,7 @@ import numpy as np
 
 from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
+from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, mat4_bytes, to_gl_rows
 from beamviz.raycast import MISS, RayEngine
@@ -147,7 +148,8 @@ PLANE_DTYPE = np.dtype([("normal", np.float32, 3), ("offset", np.float32)])
 POSITION_LOCATION = 0
 TRIANGLE_BINDING, PLANE_BINDING = 0, 1  # shader storage blocks
 LIGHT_BINDING, REGION_BINDING = 0, 1  # uniform blocks
-DISTANCE_UNIT, TRIANGLE_UNIT, CAMERA_DEPTH_UNIT, SHADOW_UNIT = 0, 1, 2, 3  # texture units
+DISTANCE_UNIT, TRIANGLE_UNIT, CAMERA_DEPTH_UNIT, GRID_DEPTH_UNIT, SHADOW_UNIT = 0, 1, 2, 3, 4
+# Light-space grid maps follow the shadow maps' units: LIGHT_DEPTH_UNIT = SHADOW_UNIT + lights.
 
 MAX_LIGHTS = 8  # size of the light block and of the shadow sampler array
 MAX_MEDIUM_REGIONS = 8  # size of the region block
@@ -291,8 +293,9 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
 
     Every surface whose two sides hold media of different σt bounds a region. Boundaries of
     NULL material (medium boxes, a sphere of fog) are crossed by light legs, so they must be
-    modelled: boxes and spheres (convex polytopes) can be; meshes and heterogeneous (grid)
-    media cannot, and the reason says so. Opaque boundaries (diffuse, mirror, dielectric)
+    modelled: boxes and spheres (convex polytopes) can be; meshes cannot, and the reason
+    says so. Grid media are left to the light-space deep shadow maps. Opaque boundaries
+    (diffuse, mirror, dielectric)
     stop every leg that would cross them (the shadow test), so with the camera outside them
     no seen point lies inside and they add nothing: they are dropped. With the camera inside
     one they are modelled like the rest. The camera is the prepared scene's; a pass whose
@@ -306,18 +309,15 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
     scene = prepared.scene
     surfaces = prepared.surfaces
     media = prepared.media
-    sigma = np.concatenate([media.sigma_t, np.zeros((1, 3))])  # index -1: vacuum
-    # Grid media (where the scene model has them) vary inside their box: no chord formula.
-    hetero = np.append(
-        np.asarray(getattr(media, "heterogeneous", np.zeros(media.count, bool)), bool), False
-    )
+    # Grid media vary inside their box: their part of a light leg comes from the light-space
+    # deep shadow maps (passes/surface_grid.glsl), so here they count as vacuum.
+    sigma = np.concatenate([media.sigma_t_uniform, np.zeros((1, 3))])  # index -1: vacuum
     eye = prepared.camera.position
     regions: list[MediumRegion] = []
     for s, label in enumerate(surfaces.labels):
         back, front = surfaces.back_medium[s], surfaces.front_medium[s]
         diff = sigma[back] - sigma[front]
-        varying = bool(hetero[back] or hetero[front])
-        if not varying and not np.any(diff != 0):
+        if not np.any(diff != 0):
             continue
         mask = prepared.triangle_surface == s
         tris, normals = prepared.triangles[mask], prepared.triangle_normal[mask]
@@ -349,11 +349,6 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
             )
         if surfaces.kind[s] != NULL and not camera_inside:
             continue  # opaque, and the camera outside it: no visible leg crosses it
-        if varying:
-            return (), (
-                f"{_side_names(prepared, s)} bounded by {label}, and a heterogeneous "
-                "medium has no analytic light-leg transmittance on the GPU"
-            )
         if isinstance(region, str):
             return (), region
         regions.append(region)
@@ -594,6 +589,9 @@ class SurfacePass:
         self.planes = ctx.buffer(plane_rows.tobytes())
 
         defines = self._defines()
+        self.grid: GridTextures | None = None  # set by the backend for grid media
+        if prepared.media.heterogeneous.any():
+            defines["GRID_MEDIA"] = None
         self.visibility_program = shaders.program(ctx, "passes/surfaces.glsl", defines)
         self.shade_program = shaders.program(ctx, "passes/surface_shade.glsl", defines)
         self.shadow_program = shaders.program(
@@ -651,6 +649,7 @@ class SurfacePass:
             "DISTANCE_UNIT": DISTANCE_UNIT,
             "TRIANGLE_UNIT": TRIANGLE_UNIT,
             "SHADOW_UNIT": SHADOW_UNIT,
+            "LIGHT_DEPTH_UNIT": SHADOW_UNIT + max(self.prepared.lights.count, 1),
             "LIGHT_COUNT": max(self.prepared.lights.count, 1),
             "REGION_COUNT": len(self.regions),
             "KIND_NULL": NULL,
@@ -788,6 +787,14 @@ class SurfacePass:
         camera_textures.bind_depth(CAMERA_DEPTH_UNIT)
         for i, smap in enumerate(self.shadow_maps):
             smap.texture.use(SHADOW_UNIT + i)
+        if self.grid is not None:
+            for name, value in self.grid.uniforms(eye).items():
+                _set(shade, name, value)
+            _set(shade, "u_grid_depth", GRID_DEPTH_UNIT)
+            for name, value in self.grid.light_map_uniforms().items():
+                _set(shade, name, value)
+            self.grid.bind_camera_map(GRID_DEPTH_UNIT)
+            self.grid.bind_light_maps(SHADOW_UNIT + max(self.prepared.lights.count, 1))
         self.shade_vao.render(moderngl.TRIANGLES, vertices=3)
 
     def read_distance(self) -> np.ndarray:
