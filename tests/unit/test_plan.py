@@ -23,6 +23,14 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 EXPECTED = {
     "spotlight_fog": (True, True, True, True, False, True, False, False),
     "smoke_shaft": (True, True, True, True, True, True, False, False),
+    "bumpy_sphere": (True, True, True, True, False, True, False, False),
+    "lighthouse": (True, True, True, True, False, True, False, False),
+    "underwater": (True, True, False, True, False, False, False, False),
+    "cars": (True, True, True, True, False, True, True, False),
+    "cars_smoke": (True, True, True, True, True, True, True, False),
+    "flashlights": (True, True, True, True, False, True, True, False),
+    "disco": (True, True, True, True, False, True, True, False),
+    "ocean": (True, True, False, True, False, False, False, False),
 }
 
 
