@@ -129,6 +129,23 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
 
+    compare = sub.add_parser("compare", help="render a scene with several estimators (CPU) and "
+                                              "compare time and error")
+    compare.add_argument("scene", type=Path)
+    compare.add_argument("--estimators", default="bb1d,bp2d,pp3d",
+                         help="comma-separated: pp3d, bp2d, bp3d, pb3d, pb2d, bb3d, "
+                              "bb2d-query, bb2d-beam, bb1d")
+    compare.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
+                         help="seconds per estimator (equal time)")
+    compare.add_argument("--passes", type=_positive_int, help="passes per estimator (equal "
+                                                              "count)")
+    compare.add_argument("--reference", type=Path, help="reference EXR (default: a long bb1d "
+                                                        "render)")
+    compare.add_argument("--width", type=_pixels)
+    compare.add_argument("--height", type=_pixels)
+    compare.add_argument("--out", type=Path, default=Path("compare"),
+                         help="folder for the side-by-side PNG and the CSV")
+
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=Path)
     return parser
@@ -316,6 +333,31 @@ def _view(args: argparse.Namespace) -> int:
                       zoom=args.zoom, max_passes=args.max_passes)
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from beamviz.compare import run_compare
+    from beamviz.estimators.registry import ESTIMATORS
+    from beamviz.output.exr import read_exr
+    from beamviz.scene.load import load_scene
+
+    names = [n.strip() for n in args.estimators.split(",") if n.strip()]
+    unknown = [n for n in names if n not in ESTIMATORS]
+    if unknown or not names:
+        raise BeamvizInputError(f"--estimators {args.estimators}: unknown {unknown}; known: "
+                                f"{', '.join(ESTIMATORS)}")
+    reference = None
+    if args.reference is not None:
+        if not args.reference.is_file():
+            raise BeamvizInputError(f"--reference {args.reference}: file not found")
+        reference = read_exr(args.reference)[0].astype(float)
+    scene = load_scene(args.scene)
+    film = replace(scene.film, width=args.width or scene.film.width,
+                   height=args.height or scene.film.height)
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(run_compare(replace(scene, film=film), names, time_budget=args.time_budget,
+                      passes=args.passes, reference=reference, out_dir=args.out))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from beamviz.bench import run_bench, run_dsm_bench
     from beamviz.resources import data_folder
@@ -342,7 +384,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
-        commands = {"render": _render, "info": _info, "bench": _bench, "view": _view}
+        commands = {"render": _render, "info": _info, "bench": _bench, "view": _view,
+                    "compare": _compare}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)

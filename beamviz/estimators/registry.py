@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch
-from beamviz.estimators import bb1d
+from beamviz.estimators import bb1d, beams2d, beams3d, points
+from beamviz.estimators.common import CameraLeg
 from beamviz.hetero.depth_table import DepthTable
 from beamviz.scene.prepare import MediaTable
 from beamviz.tracing import Walk
@@ -52,9 +53,55 @@ def _bb1d(x: EstimateInputs) -> np.ndarray:
                                 x.kernel, x.grid_depth)
 
 
-ESTIMATORS: dict[str, Estimator] = {
-    "bb1d": Estimator("bb1d", 1, False, _bb1d, "Beam×Beam 1D (progressive photon beams)"),
-}
+def _leg(x: EstimateInputs, name: str) -> CameraLeg:
+    """The camera leg of the homogeneous-media estimators (all but bb1d): their closed forms
+    and transmittance assume constant σ per medium interval."""
+    grid = getattr(x.media, "heterogeneous", None)
+    if grid is not None and np.any(grid):
+        raise ValueError(f"estimator {name!r} supports homogeneous media only; this scene "
+                         "has grid media (use bb1d)")
+    return CameraLeg.from_walk(x.walk, x.media)
+
+
+def _offsets(x: EstimateInputs) -> np.ndarray:
+    """One ray-marching offset ξ ∈ [0, 1) per camera ray for this pass."""
+    return x.rng.random(len(x.directions))
+
+
+def _marched(fn, name: str, data: str) -> Callable[[EstimateInputs], np.ndarray]:
+    def evaluate(x: EstimateInputs) -> np.ndarray:
+        return fn(x.eye, x.directions, _leg(x, name), getattr(x, data), x.media, x.radius,
+                  x.kernel, _offsets(x))
+    return evaluate
+
+
+def _exact(fn, name: str, data: str) -> Callable[[EstimateInputs], np.ndarray]:
+    def evaluate(x: EstimateInputs) -> np.ndarray:
+        return fn(x.eye, x.directions, _leg(x, name), getattr(x, data), x.media, x.radius,
+                  x.kernel)
+    return evaluate
+
+
+# Query × Data (blur), theory.md §2; `dimension` is the D of the radius rule r^D (§3.1).
+ESTIMATORS: dict[str, Estimator] = {e.name: e for e in (
+    Estimator("pp3d", 3, True, _marched(points.pp3d, "pp3d", "points"),
+              "Point×Point 3D (volumetric photon mapping, ray marched)"),
+    Estimator("bp2d", 2, True, _exact(points.bp2d, "bp2d", "points"),
+              "Beam×Point 2D (beam radiance estimate)"),
+    Estimator("bp3d", 3, True, _exact(points.bp3d, "bp3d", "points"),
+              "Beam×Point 3D (camera chord through each photon's ball)"),
+    Estimator("pb3d", 3, False, _marched(beams3d.pb3d, "pb3d", "beams"),
+              "Point×Beam 3D (ray marched, beam chord in the ball)"),
+    Estimator("pb2d", 2, False, _marched(beams2d.pb2d, "pb2d", "beams"),
+              "Point×Beam 2D (ray marched, disc ⟂ the beam)"),
+    Estimator("bb3d", 3, False, _exact(beams3d.bb3d, "bb3d", "beams"),
+              "Beam×Beam 3D (exact beam chord, Gauss–Legendre along the ray)"),
+    Estimator("bb2d-query", 2, False, _exact(beams2d.bb2d_query, "bb2d-query", "beams"),
+              "Beam×Beam 2D, disc ⟂ the camera ray, integrated along the beam"),
+    Estimator("bb2d-beam", 2, False, _exact(beams2d.bb2d_beam, "bb2d-beam", "beams"),
+              "Beam×Beam 2D, disc ⟂ the beam, integrated along the camera ray"),
+    Estimator("bb1d", 1, False, _bb1d, "Beam×Beam 1D (progressive photon beams)"),
+)}
 
 
 def get(name: str) -> Estimator:
