@@ -146,6 +146,23 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", type=Path, default=Path("compare"),
                          help="folder for the side-by-side PNG and the CSV")
 
+    reference = sub.add_parser("reference", help="render a Mitsuba 3 reference of a scene "
+                                                  "(the reference extra)")
+    reference.add_argument("scene", type=Path)
+    reference.add_argument("-o", "--output", type=Path, required=True, help="reference EXR")
+    reference.add_argument("--spp", type=_positive_int, default=256, help="samples per pixel")
+
+    converge = sub.add_parser("converge", help="error against a reference vs seconds, per "
+                                                "setting (CSV, plot, time-to-error table)")
+    converge.add_argument("scene", type=Path)
+    converge.add_argument("--reference", type=Path, help="reference EXR (default: Mitsuba)")
+    converge.add_argument("--time-budget", type=_positive_float, required=True,
+                          metavar="SECONDS", help="seconds per setting")
+    converge.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
+                          help="alpha=..., beams_per_pass=..., estimator=... (repeatable)")
+    converge.add_argument("--backend", choices=("gpu", "cpu"), default="gpu")
+    converge.add_argument("--out", type=Path, default=Path("converge"))
+
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=Path)
     return parser
@@ -358,6 +375,29 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reference(args: argparse.Namespace) -> int:
+    from beamviz.accuracy.reference import make_reference
+
+    _check_output(args.output, "-o")
+    print(make_reference(args.scene, spp=args.spp, out=args.output))
+    return 0
+
+
+def _converge(args: argparse.Namespace) -> int:
+    from beamviz.accuracy.converge import run_converge
+
+    vary: dict[str, list] = {}
+    for item in args.vary:
+        key, sep, values = item.partition("=")
+        if not sep or not values:
+            raise BeamvizInputError(f"--vary {item}: expected KEY=V1,V2 (e.g. alpha=0.5,0.8)")
+        vary[key.strip()] = [v.strip() for v in values.split(",") if v.strip()]
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(run_converge(args.scene, reference=args.reference, time_budget=args.time_budget,
+                       vary=vary, roi=None, out_dir=args.out, backend=args.backend))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from beamviz.bench import run_bench, run_dsm_bench
     from beamviz.resources import data_folder
@@ -385,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         commands = {"render": _render, "info": _info, "bench": _bench, "view": _view,
-                    "compare": _compare}
+                    "compare": _compare, "reference": _reference, "converge": _converge}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)

@@ -1,0 +1,446 @@
+"""Error against time: run the progressive renderer against a reference and record, after
+every pass, the wall time and the error (`beamviz converge`).
+
+For each setting (the scene's own, or each value of each `vary` key, varied one key at a time
+around the scene's settings) the renderer runs until `time_budget` seconds of rendering have
+passed. The time counts shooting, evaluation and accumulation only: the error is measured
+between passes with the clock stopped. Outputs in `out_dir`:
+
+- `converge.csv`: one row per pass and setting (seconds, radius, rel MSE/RMSE, the same with
+  the reference's noise removed, the reference's noise; `roi_` columns for the region);
+- `converge_<key>.png`: rel RMSE against seconds, log-log, one curve per value, with the
+  reference's noise as a dashed line;
+- `final_<key>_<value>.exr`: the last image of each setting;
+- `summary.md`: the Markdown summary that `run_converge` returns (reference, final errors,
+  time to reach 10 %, 5 % and 2 %, the late log-log slope against passes).
+
+Time-to-error uses the error with the reference's noise removed when the reference has halves
+(`metrics.corrected_rel_mse`), since otherwise no setting could get below the reference's own
+noise; both are in the CSV.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from beamviz.accuracy import metrics
+from beamviz.accuracy.reference import Reference, cached_reference, load_reference
+from beamviz.errors import BeamvizInputError
+from beamviz.scene import model as m
+from beamviz.scene.prepare import PreparedScene
+
+THRESHOLDS = (0.10, 0.05, 0.02)  # rel RMSE levels of the time-to-error table
+DEFAULT_REFERENCE_SPP = 4096
+MAX_PASSES = 1_000_000  # the time budget stops a run long before this
+
+# Settings `vary` may change, with their parsers and checks (max_bounces and the film would
+# change the reference, so they cannot vary).
+_RENDER_KEYS: dict[str, tuple[type, Any]] = {
+    "alpha": (float, lambda v: 0.0 < v <= 1.0),
+    "beams_per_pass": (int, lambda v: v >= 1),
+    "radius": (float, lambda v: v > 0.0 and math.isfinite(v)),
+    "kernel": (str, lambda v: v in m.KERNELS),
+}
+VARY_KEYS = (*_RENDER_KEYS, "estimator")
+
+
+@dataclass
+class Curve:
+    """Error after every pass of one setting."""
+
+    key: str  # the varied setting ("scene" when nothing varies)
+    value: Any
+    backend: str
+    estimator: str
+    passes: list[int] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    radius: list[float] = field(default_factory=list)
+    full: list[metrics.ErrorReport] = field(default_factory=list)
+    roi: list[metrics.ErrorReport] = field(default_factory=list)
+    runs: int = 1  # independent runs (seeds) averaged into this curve
+
+    @property
+    def label(self) -> str:
+        return "scene settings" if self.key == "scene" else f"{self.key}={self.value}"
+
+    def errors(self, *, roi: bool = False, corrected: bool = True) -> np.ndarray:
+        reports = self.roi if roi else self.full
+        if corrected and reports and math.isfinite(reports[0].corrected_rel_rmse):
+            return np.array([r.corrected_rel_rmse for r in reports])
+        return np.array([r.rel_rmse for r in reports])
+
+    def resolution(self, *, roi: bool = False) -> float:
+        """Smallest corrected error the reference can resolve (NaN without halves)."""
+        reports = self.roi if roi else self.full
+        return reports[0].resolution_rel_rmse if reports else float("nan")
+
+    def late_slope(self, *, roi: bool = False) -> float:
+        """Log-log slope of the error against passes over the last four octaves of the run
+        (passes N/16 … N, each octave weighted alike), using only errors above twice the
+        reference's resolution (NaN with fewer than 8 passes or 3 usable points)."""
+        n = np.asarray(self.passes)
+        if len(n) < 8:
+            return float("nan")
+        e = self.errors(roi=roi)
+        floor = self.resolution(roi=roi)
+        e = np.where(e > (2.0 * floor if math.isfinite(floor) else 0.0), e, 0.0)
+        return metrics.octave_slope(n, e, max(2, int(n[-1]) // 16), int(n[-1]))
+
+
+def _mean_report(reports: list[metrics.ErrorReport]) -> metrics.ErrorReport:
+    mse = float(np.mean([r.rel_mse for r in reports]))
+    corrected = float(np.mean([r.corrected_rel_mse for r in reports]))
+    first = reports[0]
+    return metrics.ErrorReport(mse, metrics.rmse_of(mse), corrected, metrics.rmse_of(corrected)
+                               if math.isfinite(corrected) else float("nan"),
+                               first.noise_rel_rmse, first.resolution_rel_rmse)
+
+
+def average_curves(curves: list[Curve]) -> Curve:
+    """The expected error curve of independent runs of one setting: their MSEs (and times)
+    averaged pass by pass over the passes every run reached. One run's error wanders with
+    its rare bright passes; the average is what a setting should be judged by. (The
+    reference's resolution does not average down: every run shares the reference.)"""
+    if len(curves) == 1:
+        return curves[0]
+    n = min(len(c.passes) for c in curves)
+    first = curves[0]
+    out = Curve(first.key, first.value, first.backend, first.estimator,
+                passes=first.passes[:n], runs=len(curves))
+    out.seconds = [float(np.mean([c.seconds[k] for c in curves])) for k in range(n)]
+    out.radius = first.radius[:n]
+    out.full = [_mean_report([c.full[k] for c in curves]) for k in range(n)]
+    if first.roi:
+        out.roi = [_mean_report([c.roi[k] for c in curves]) for k in range(n)]
+    return out
+
+
+def _coerce(key: str, value: Any) -> Any:
+    if key == "estimator":
+        from beamviz.estimators import registry
+
+        name = str(value)
+        if name not in registry.ESTIMATORS:
+            raise BeamvizInputError(f"--vary estimator={name}: unknown estimator (known: "
+                                    f"{', '.join(registry.ESTIMATORS)})")
+        return name
+    kind, ok = _RENDER_KEYS[key]
+    try:
+        parsed = kind(value) if kind is not int else int(str(value))
+    except ValueError:
+        raise BeamvizInputError(f"--vary {key}={value}: expected a {kind.__name__}") from None
+    if not ok(parsed):
+        raise BeamvizInputError(f"--vary {key}={value}: out of range")
+    return parsed
+
+
+def parse_vary(vary: dict[str, list] | None) -> dict[str, list]:
+    """Check and convert `vary` ({"alpha": ["0.5", "0.8"]} or numbers) key by key."""
+    out: dict[str, list] = {}
+    for key, values in (vary or {}).items():
+        if key not in VARY_KEYS:
+            raise BeamvizInputError(f"--vary {key}: cannot vary this (can vary: "
+                                    f"{', '.join(VARY_KEYS)})")
+        if isinstance(values, str | int | float):
+            values = [values]
+        if not values:
+            raise BeamvizInputError(f"--vary {key}: no values given")
+        out[key] = [_coerce(key, v) for v in values]
+    return out
+
+
+def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d"):
+    """The renderer backend: the GPU rasterizer for bb1d unless `backend` is "cpu"; the CPU
+    reference for every other estimator (only it evaluates them)."""
+    from beamviz.render_cpu import CpuBackend
+
+    if estimator != "bb1d" or backend == "cpu":
+        return CpuBackend(prepared, estimator=estimator)
+    if backend != "gpu":
+        raise BeamvizInputError(f"backend {backend!r}: expected 'gpu' or 'cpu'")
+    from beamviz.render_gpu import GpuBackend
+
+    return GpuBackend(prepared)
+
+
+def blocked(reference: Reference, roi: metrics.Roi, block: int
+            ) -> tuple[np.ndarray, np.ndarray | None, metrics.Roi]:
+    """The reference image, its variance and the region as block × block means (the region:
+    the blocks wholly inside it). Block means of independent pixels have 1/block² of the
+    pixels' variance, so a noisy reference resolves smaller errors at a coarser scale."""
+    if block <= 1:
+        return reference.image, reference.variance, roi
+    image = metrics.block_means(reference.image, block)
+    var = reference.variance
+    var = None if var is None else metrics.block_means(var, block) / (block * block)
+    if roi is not None:
+        roi = metrics.block_means(np.asarray(roi, float)[..., None], block)[..., 0] >= 1.0
+        if not roi.any():
+            raise BeamvizInputError(f"the region holds no whole {block}×{block} block")
+    return image, var, roi
+
+
+def measure_curve(prepared: PreparedScene, reference: Reference, *, time_budget: float,
+                  backend: str = "gpu", estimator: str = "bb1d", roi: metrics.Roi = None,
+                  max_passes: int | None = None, key: str = "scene", value: Any = None,
+                  block: int = 1) -> tuple[Curve, np.ndarray]:
+    """Render `prepared` progressively for `time_budget` seconds (or `max_passes` passes),
+    measuring the error against `reference` after every pass (of block × block means when
+    `block` > 1). Returns the curve and the last image."""
+    from beamviz.render import Renderer
+
+    be = make_backend(prepared, backend, estimator)
+    renderer = Renderer(prepared, be)
+    curve = Curve(key, value, be.name, estimator)
+    ref, variance, roi = blocked(reference, roi, block)
+    noise, resolution = {}, {}
+    for name, region in (("full", None), ("roi", roi)):
+        if variance is not None and (name == "full" or region is not None):
+            mask = np.ones(ref.shape[:2], bool) if region is None else region
+            noise[name] = float(np.sum(variance[mask])) / float(np.sum(ref[mask] ** 2))
+            resolution[name] = metrics.correction_resolution(ref, variance, region)
+    clock = time.perf_counter
+    state = {"elapsed": 0.0, "last": 0.0}
+    limit = max_passes or MAX_PASSES
+
+    def on_pass(i: int) -> bool:
+        now = clock()
+        state["elapsed"] += now - state["last"]
+        image = renderer.image if block <= 1 else metrics.block_means(renderer.image, block)
+        curve.passes.append(i)
+        curve.seconds.append(state["elapsed"])
+        curve.radius.append(renderer.last_radius)
+        curve.full.append(metrics.error_report(image, ref, variance, None,
+                                               noise=noise.get("full"),
+                                               resolution=resolution.get("full")))
+        if roi is not None:
+            curve.roi.append(metrics.error_report(image, ref, variance, roi,
+                                                  noise=noise.get("roi"),
+                                                  resolution=resolution.get("roi")))
+        state["last"] = clock()
+        return state["elapsed"] < time_budget and i < limit
+
+    try:
+        state["last"] = clock()
+        renderer.run(limit, on_pass=on_pass)
+        image = renderer.image.copy()
+    finally:
+        renderer.close()
+    return curve, image
+
+
+def _settings_list(scene: m.Scene, vary: dict[str, list]) -> list[tuple[str, Any, m.Scene, str]]:
+    """(key, value, scene, estimator) for every run."""
+    if not vary:
+        return [("scene", None, scene, "bb1d")]
+    runs = []
+    for key, values in vary.items():
+        for value in values:
+            if key == "estimator":
+                runs.append((key, value, scene, value))
+            else:
+                runs.append((key, value, replace(scene, render=replace(scene.render,
+                                                                       **{key: value})),
+                             "bb1d"))
+    return runs
+
+
+def _fmt_pct(x: float, floor: float = float("nan")) -> str:
+    if not math.isfinite(x):
+        return "—"
+    if math.isfinite(floor) and x < floor:
+        return f"< {100 * floor:.2f} %"
+    return f"{100 * x:.2f} %"
+
+
+def _fmt_s(x: float) -> str:
+    return "not reached" if not math.isfinite(x) else f"{x:.2f} s"
+
+
+def summarize(curves: list[Curve], reference: Reference, *, scene_name: str, time_budget: float,
+              roi_given: bool, reference_roi_noise: float = float("nan"), block: int = 1
+              ) -> str:
+    """The Markdown summary of a converge run."""
+    corrected = reference.variance is not None
+    which = "with the reference's noise removed" if corrected else "against the reference"
+    if block > 1:
+        which = f"of {block}×{block}-pixel block means, {which}"
+    lines = [f"# Convergence of `{scene_name}`", "",
+             f"Reference: Mitsuba `volpath`, {reference.spp} spp, {reference.seconds:.1f} s "
+             f"({reference.variant or 'from file'}); its own noise (per pixel): rel RMSE "
+             f"{_fmt_pct(reference.noise_rel_rmse())} over the image"
+             + (f", {_fmt_pct(reference_roi_noise)} over the region" if roi_given else "")
+             + "." + (" The tables' `ref. noise` is that of the block means." if block > 1
+                      else ""), ""]
+    for note in reference.notes:
+        lines.append(f"- Known difference: {note}")
+    if reference.notes:
+        lines.append("")
+    runs = curves[0].runs if curves else 1
+    each = (f"Each setting rendered {runs} times (seeds seed … seed + {runs - 1}) for "
+            f"{time_budget:g} s, the MSEs averaged pass by pass" if runs > 1
+            else f"Each setting rendered for {time_budget:g} s")
+    lines.append(f"{each}. Errors are relative RMSE "
+                 f"over the image, {which}; time to reach an error is the first time after "
+                 "which it stays below it. With the noise removed, errors below the "
+                 "reference's resolution (the uncertainty of that correction) are shown as "
+                 "\"< resolution\", and levels below twice it are not timed (\"ref. too "
+                 "noisy\"): render a reference with more samples to measure them.")
+    lines.append("")
+    regions = [("image", False)] + ([("region of interest", True)] if roi_given else [])
+    for title, roi in regions:
+        lines += [f"## {title.capitalize()}", "",
+                  "| setting | backend | passes | seconds | final error | ref. noise | "
+                  "late slope | " + " | ".join(f"t({100 * t:g} %)" for t in THRESHOLDS) + " |",
+                  "|---|---|---|---|---|---|---|" + "---|" * len(THRESHOLDS)]
+        for c in curves:
+            e = c.errors(roi=roi, corrected=corrected)
+            final = float(e[-1]) if len(e) else float("nan")
+            res = c.resolution(roi=roi) if corrected else float("nan")
+            reports = c.roi if roi else c.full
+            ref_noise = reports[0].noise_rel_rmse if reports else float("nan")
+            cells = []
+            for t in THRESHOLDS:
+                if math.isfinite(res) and t < 2.0 * res:
+                    cells.append("ref. too noisy")
+                else:
+                    cells.append(_fmt_s(metrics.time_to_error(np.array(c.seconds), e, t)))
+            slope = c.late_slope(roi=roi)
+            lines.append(f"| {c.label} | {c.backend} | {c.passes[-1] if c.passes else 0} | "
+                         f"{c.seconds[-1] if c.seconds else 0:.2f} | {_fmt_pct(final, res)} | "
+                         f"{_fmt_pct(ref_noise)} | "
+                         f"{'—' if not math.isfinite(slope) else f'{slope:.2f}'} | "
+                         + " | ".join(cells) + " |")
+        lines.append("")
+    lines.append("Late slope: log-log slope of the error against passes over the last four "
+                 "octaves (passes N/16 … N). Theory (theory.md §3.2, D = 1): the noise falls "
+                 "as N^(−α/2), the bias as N^(−2(1 − α)) where the radiance is smooth and "
+                 "N^(−(1 − α)) at sharp edges; so −0.4 at α = 0.8, and at α = 1 −0.5 while "
+                 "noise dominates, then 0 (a plateau at the fixed radius's bias).")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, curves: list[tuple[str, Curve]]) -> None:
+    """One row per pass of each (run label, curve): "0", "1", … for single runs, "mean" for
+    the average of a setting's runs."""
+    fields = ["key", "value", "backend", "estimator", "run", "pass", "seconds", "radius",
+              "rel_mse", "rel_rmse", "corrected_rel_mse", "corrected_rel_rmse",
+              "noise_rel_rmse", "resolution_rel_rmse"]
+    has_roi = any(c.roi for _, c in curves)
+    if has_roi:
+        fields += ["roi_rel_mse", "roi_rel_rmse", "roi_corrected_rel_mse",
+                   "roi_corrected_rel_rmse", "roi_noise_rel_rmse", "roi_resolution_rel_rmse"]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for run, c in curves:
+            for k in range(len(c.passes)):
+                row: dict[str, Any] = {"key": c.key, "value": c.value, "backend": c.backend,
+                                       "estimator": c.estimator, "run": run,
+                                       "pass": c.passes[k],
+                                       "seconds": f"{c.seconds[k]:.6f}",
+                                       "radius": f"{c.radius[k]:.6g}"}
+                row.update({k2: f"{v:.6g}" for k2, v in c.full[k].as_dict().items()})
+                if has_roi and c.roi:
+                    row.update({k2: f"{v:.6g}" for k2, v in c.roi[k].as_dict("roi_").items()})
+                writer.writerow(row)
+
+
+def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_budget: float,
+                 vary: dict[str, list] | None, roi: Any, out_dir: str | os.PathLike,
+                 backend: str = "gpu", reference_spp: int = DEFAULT_REFERENCE_SPP,
+                 max_passes: int | None = None, block: int = 1, repeats: int = 1) -> str:
+    """`beamviz converge`: error-vs-time curves of a scene file (see the module docstring).
+
+    reference : an EXR from `make_reference` (its halves beside it give the reference's
+        noise); None renders or reuses the cached Mitsuba reference at `reference_spp`.
+    time_budget : seconds of rendering per setting.
+    vary : {"alpha": [0.5, 0.8], "beams_per_pass": [...], "estimator": [...], ...}; each key is
+        varied on its own around the scene's settings. Estimators other than bb1d run on the
+        CPU backend.
+    roi : None, "x0,y0,x1,y1" / (x0, y0, x1, y1) pixels (top-left origin, end exclusive),
+        "medium" (pixels that see no surface) or an (H, W) bool mask.
+    block : measure errors of block × block means (1: pixels). With a noisy reference (a
+        light inside a medium) 4 lets it resolve errors 4× smaller, at a coarser scale.
+    repeats : independent runs per setting (seeds seed, seed + 1, …), averaged into one
+        expected-error curve (`average_curves`); the CSV holds every run and the mean.
+    Returns the Markdown summary (also written to out_dir/summary.md).
+    """
+    from beamviz.accuracy import plots
+    from beamviz.accuracy.mitsuba_scene import surface_pixels
+    from beamviz.output.exr import write_exr
+    from beamviz.scene.load import load_scene
+    from beamviz.scene.prepare import prepare
+
+    if not time_budget > 0:
+        raise BeamvizInputError(f"time budget {time_budget}: must be > 0 seconds")
+    if block < 1:
+        raise BeamvizInputError(f"block {block}: must be ≥ 1 pixel")
+    if repeats < 1:
+        raise BeamvizInputError(f"repeats {repeats}: must be ≥ 1")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BeamvizInputError(f"{out}: exists and is not a folder")
+    runs_vary = parse_vary(vary)
+    scene = load_scene(scene_path)
+    prepared = prepare(scene)
+    shape = (scene.film.height, scene.film.width)
+    try:
+        mask = metrics.parse_roi(roi, shape, lambda: surface_pixels(prepared))
+    except ValueError as err:
+        raise BeamvizInputError(f"--roi: {err}") from None
+    if reference is not None:
+        ref = load_reference(reference)
+        if ref.image.shape != (*shape, 3):
+            raise BeamvizInputError(
+                f"reference {reference}: {ref.image.shape[1]}×{ref.image.shape[0]} pixels, "
+                f"the scene renders {shape[1]}×{shape[0]}")
+    else:
+        ref = cached_reference(prepared, spp=reference_spp)
+    out.mkdir(parents=True, exist_ok=True)
+
+    curves: list[Curve] = []
+    every_run: list[tuple[int, Curve]] = []
+    for key, value, run_scene, estimator in _settings_list(scene, runs_vary):
+        runs = []
+        for r in range(repeats):
+            seeded = replace(run_scene, render=replace(run_scene.render,
+                                                       seed=run_scene.render.seed + r))
+            curve, image = measure_curve(replace(prepared, scene=seeded), ref,
+                                         time_budget=time_budget, backend=backend,
+                                         estimator=estimator, roi=mask, max_passes=max_passes,
+                                         key=key, value=value, block=block)
+            runs.append(curve)
+            every_run.append((r, curve))
+            if r == 0:
+                name = "scene" if key == "scene" else f"{key}_{value}"
+                write_exr(out / f"final_{name}.exr", image,
+                          {"scene": scene.source, "setting": curve.label,
+                           "passes": curve.passes[-1], "seconds": f"{curve.seconds[-1]:.3f}"})
+        curves.append(average_curves(runs))
+
+    rows = every_run if repeats > 1 else []
+    write_csv(out / "converge.csv", [*((str(r), c) for r, c in rows),
+                                     *(("mean" if repeats > 1 else "0", c) for c in curves)])
+    roi_noise = ref.noise_rel_rmse(mask) if mask is not None else float("nan")
+    for key in dict.fromkeys(c.key for c in curves):
+        group = [c for c in curves if c.key == key]
+        first = group[0]
+        plots.plot_convergence(
+            group, out / f"converge_{key}.png",
+            title=f"{Path(scene.source).stem}: {key}" + (f" ({block}×{block} blocks)"
+                                                          if block > 1 else ""),
+            noise=first.full[0].noise_rel_rmse if first.full else float("nan"),
+            roi_noise=first.roi[0].noise_rel_rmse if first.roi else float("nan"))
+    text = summarize(curves, ref, scene_name=Path(scene.source).name, time_budget=time_budget,
+                     roi_given=mask is not None, reference_roi_noise=roi_noise, block=block)
+    (out / "summary.md").write_text(text)
+    return text
