@@ -24,18 +24,23 @@ def _rel(a, b):
     return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
-def test_gpu_deep_shadow_map_converges_to_the_cpu_reference(gpu_ctx, tmp_path):
-    scene = smoke_scene(tmp_path, beams_per_pass=1500, max_bounces=2)
+def _errors_against_cpu(gpu_ctx, scene, check_backend=None):
+    """{map texels: (relative RMSE after 2 passes, after 14)} of the GPU against the CPU
+    reference with the same seed (so the same beams), for 6- and 24-texel maps."""
     prepared = prepare(scene)
     cpu = Renderer(prepared, CpuBackend(prepared))
     cpu.run(2)
     cpu_early = cpu.image
     cpu.run(12)
+    assert cpu.image.max() > 0
     errors = {}
     for resolution in (6, 24):
         p = prepare(replace(scene, render=replace(scene.render, dsm_resolution=resolution,
                                                   dsm_slices=4 * resolution)))
-        gpu = Renderer(p, GpuBackend(p, gpu_ctx))
+        backend = GpuBackend(p, gpu_ctx)
+        if check_backend is not None:
+            check_backend(backend)
+        gpu = Renderer(p, backend)
         try:
             gpu.run(2)
             early = _rel(gpu.image, cpu_early)
@@ -45,6 +50,12 @@ def test_gpu_deep_shadow_map_converges_to_the_cpu_reference(gpu_ctx, tmp_path):
             assert np.all(np.isfinite(gpu.image)) and np.all(gpu.image >= 0)
         finally:
             gpu.close()
+    return errors
+
+
+def test_gpu_deep_shadow_map_converges_to_the_cpu_reference(gpu_ctx, tmp_path):
+    errors = _errors_against_cpu(gpu_ctx, smoke_scene(tmp_path, beams_per_pass=1500,
+                                                      max_bounces=2))
     for early, late in errors.values():
         assert late < 0.8 * early, errors
     assert errors[24][1] < errors[6][1], errors
@@ -70,26 +81,11 @@ def test_surfaces_lit_through_smoke_use_light_space_maps(gpu_ctx, tmp_path):
                       "size": [3.0, 3.0]}]
     data["camera"].update(position=[0.0, 1.2, 3.4], look_at=[0.0, 0.3, 0.0])
     scene = scene_from_dict(data, base_dir=tmp_path)
-    prepared = prepare(scene)
-    cpu = Renderer(prepared, CpuBackend(prepared))
-    cpu.run(2)
-    cpu_early = cpu.image
-    cpu.run(12)
-    errors = {}
-    for resolution in (6, 24):
-        p = prepare(replace(scene, render=replace(scene.render, dsm_resolution=resolution,
-                                                  dsm_slices=4 * resolution)))
-        backend = GpuBackend(p, gpu_ctx)
+
+    def uses_light_maps(backend):
         assert backend.surface_pass.supported and backend.surface_pass.shadow_maps
-        gpu = Renderer(p, backend)
-        try:
-            gpu.run(2)
-            early = _rel(gpu.image, cpu_early)
-            gpu.run(12)
-            errors[resolution] = (early, _rel(gpu.image, cpu.image))
-        finally:
-            gpu.close()
-    assert cpu.image.max() > 0
+
+    errors = _errors_against_cpu(gpu_ctx, scene, uses_light_maps)
     # Measured on llvmpipe: 8.5 % → 7.7 % (6 texels: the light map's filter bias dominates
     # and shrinks only with the radius) and 1.8 % → 1.4 % (24 texels) from 2 to 14 passes.
     for early, late in errors.values():
