@@ -90,7 +90,8 @@ def plot_images(images: Sequence[np.ndarray], titles: Sequence[str], path: str |
     if exposure is None:
         top = float(np.percentile(images[0], 99.0))
         exposure = -math.log2(top) if top > 0 else 0.0
-    fig = _figure(3.0 * len(images), 3.3)
+    lines = max(str(t).count("\n") + 1 for t in titles)
+    fig = _figure(3.0 * len(images), 3.0 + 0.25 * lines)
     axes = fig.subplots(1, len(images), squeeze=False)[0]
     for ax, img, name in zip(axes, images, titles, strict=True):
         ax.imshow(tonemap(np.asarray(img), exposure), interpolation="nearest")

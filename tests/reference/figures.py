@@ -44,6 +44,16 @@ def scene_copy(work: Path, width: int, height: int, **render: object) -> Path:
     return path
 
 
+def medium_below_apex(scene_path: Path, rows: int) -> np.ndarray:
+    """(H, W) mask: pixels that see no surface, without the top `rows` rows. The spot's apex
+    sits at the top edge; its radiance is singular there and the one jitter offset per pass
+    moves that peak across pixel boundaries, so it would dominate every error (and make the
+    error fall in steps as the offsets average out) whatever the setting."""
+    mask = ~surface_pixels(prepare(load_scene(scene_path)))
+    mask[:rows] = False
+    return mask
+
+
 def slope_figure(out: Path, passes: int = 256, seeds: tuple[int, ...] = (1, 2, 3)) -> None:
     """Rel RMSE against passes on the analytic scene for α = 0.5, 0.8, 1 (GPU backend): the
     root of the MSE averaged over `seeds` (one run's error curve wanders by ±0.1 in slope)."""
@@ -87,7 +97,7 @@ def equal_time_figure(out: Path, scene_path: Path, ref_path: Path,
 
     prepared = prepare(load_scene(scene_path))
     ref = load_reference(ref_path)
-    ref_b, var_b, medium_b = blocked(ref, ~surface_pixels(prepared), BLOCK)
+    ref_b, var_b, medium_b = blocked(ref, medium_below_apex(scene_path, 8), BLOCK)
     spec = convert(prepared)
     images, titles = [ref.image], [f"reference ({ref.spp} spp, {ref.seconds / 60:.0f} min)"]
     for budget in budgets:
@@ -106,13 +116,14 @@ def equal_time_figure(out: Path, scene_path: Path, ref_path: Path,
             took = seconds if name == "beamviz" else theirs.seconds
             print(f"equal time {budget:g} s: {name} {extra} in {took:.1f} s: rel RMSE "
                   f"{100 * full.corrected_rel_rmse:.1f} % (image), "
-                  f"{100 * roi.corrected_rel_rmse:.1f} % (medium pixels), of {BLOCK}x{BLOCK} "
+                  f"{100 * roi.corrected_rel_rmse:.1f} % (medium below the apex), of "
+                  f"{BLOCK}x{BLOCK} "
                   f"block means; reference noise {100 * full.noise_rel_rmse:.2f} % / "
                   f"{100 * roi.noise_rel_rmse:.2f} %, resolution "
                   f"{100 * roi.resolution_rel_rmse:.2f} %")
             images.append(img)
             titles.append(f"{name}, {budget:g} s ({extra})\n"
-                          f"medium error {100 * roi.corrected_rel_rmse:.1f} %")
+                          f"error {100 * roi.corrected_rel_rmse:.1f} % (medium, blocks)")
     plots.plot_images(images, titles, out / "equal_time.png")
 
 
@@ -172,7 +183,8 @@ def main(argv: list[str] | None = None) -> None:
         for key, values in (("alpha", [0.5, 0.7, 0.8, 1.0]),
                             ("beams_per_pass", [2500, 10000, 40000])):
             text = run_converge(scene, reference=ref_path, time_budget=args.budget,
-                                vary={key: values}, roi="medium", out_dir=args.work / key,
+                                vary={key: values}, roi=medium_below_apex(scene, 8),
+                                out_dir=args.work / key,
                                 backend="gpu", block=BLOCK, repeats=args.repeats)
             print(text)
             (args.out / f"spotlight_fog_{key}.png").write_bytes(
@@ -190,7 +202,8 @@ def main(argv: list[str] | None = None) -> None:
         text = run_converge(small, reference=small_path, time_budget=args.budget / 2,
                             vary={"estimator": ["bb1d", "bb2d-beam", "bb2d-query", "pb2d",
                                                 "bp2d"]},
-                            roi="medium", out_dir=args.work / "estimator", backend="cpu",
+                            roi=medium_below_apex(small, 2), out_dir=args.work / "estimator",
+                            backend="cpu",
                             block=2, repeats=args.repeats)
         print(text)
         (args.out / "spotlight_fog_estimators.png").write_bytes(
