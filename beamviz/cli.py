@@ -107,6 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--checkpoint-every", type=_positive_int, default=8, metavar="N",
                         help="checkpoint after every N passes (and on stop); default 8")
     render.add_argument("--resume", type=Path, help="continue from this checkpoint")
+    render.add_argument("--reference", type=Path, metavar="REF.exr",
+                        help="print the error against this reference image as passes finish")
+    render.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
+                        help="with --reference: also the error over this region")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
     view = sub.add_parser("view", help="open the interactive viewer (glfw window)")
@@ -161,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     converge.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
                           help="alpha=..., beams_per_pass=..., estimator=... (repeatable)")
     converge.add_argument("--backend", choices=("gpu", "cpu"), default="gpu")
+    converge.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
+                          help="also the error over this region (pixels, top-left origin, "
+                               "end exclusive; medium: pixels that see no surface)")
     converge.add_argument("--out", type=Path, default=Path("converge"))
 
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
@@ -229,6 +236,7 @@ class _StopRequest:
 def _render(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from beamviz.accuracy.live import LiveError
     from beamviz.budget import check_memory
     from beamviz.checkpoint import Checkpoint, scene_hash
     from beamviz.render import Renderer
@@ -237,6 +245,9 @@ def _render(args: argparse.Namespace) -> int:
 
     if args.output.suffix.lower() != ".exr":
         raise BeamvizInputError(f"-o {args.output}: the output must end in .exr")
+    if args.roi is not None and args.reference is None:
+        raise BeamvizInputError(f"--roi {args.roi}: needs --reference (the region's error is "
+                                "measured against it)")
     _check_output(args.output, "-o")
     if args.png is not None:
         _check_output(args.png, "--png")
@@ -253,6 +264,8 @@ def _render(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     prepared = prepare(scene)
     prepare_s = time.perf_counter() - t0
+    live = None if args.reference is None else LiveError.open(args.reference, args.roi,
+                                                               prepared)
     renderer = Renderer(prepared, _make_backend(args.backend, prepared))
     if resume is not None:
         renderer.average.restore(resume.total, resume.passes)
@@ -270,6 +283,13 @@ def _render(args: argparse.Namespace) -> int:
                file=sys.stderr, desc=Path(scene.source).stem)
 
     def on_pass(i: int) -> bool:
+        if live is not None:
+            live.measure(renderer.image)
+            if args.quiet:
+                if i & (i - 1) == 0:  # powers of two: a log-spaced record
+                    print(f"beamviz: pass {i}: {live.describe()}", file=sys.stderr)
+            else:
+                bar.set_postfix_str(live.describe(short=True), refresh=False)
         bar.update(1)
         if i % args.checkpoint_every == 0:
             save_checkpoint()
@@ -285,14 +305,14 @@ def _render(args: argparse.Namespace) -> int:
         bar.close()
     try:
         return _finish_render(args, scene, renderer, stop, prepare_s,
-                              time.perf_counter() - t1, save_checkpoint)
+                              time.perf_counter() - t1, save_checkpoint, live)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
 
 
 def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
-                   save_checkpoint) -> int:
+                   save_checkpoint, live) -> int:
     """Write the outputs and print the summary of a render that has stopped."""
     from beamviz.output.exr import write_exr
     from beamviz.output.png import write_png
@@ -323,6 +343,9 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
         + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)"),
         file=sys.stderr,
     )
+    if live is not None and done:
+        print(f"beamviz: error after {done} passes against {args.reference}: "
+              f"{live.describe()}", file=sys.stderr)
     print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
     print("beamviz: simulated:\n" + "\n".join(
         f"  {line}" for line in renderer.plan.describe().splitlines()), file=sys.stderr)
@@ -394,7 +417,7 @@ def _converge(args: argparse.Namespace) -> int:
         vary[key.strip()] = [v.strip() for v in values.split(",") if v.strip()]
     args.out.mkdir(parents=True, exist_ok=True)
     print(run_converge(args.scene, reference=args.reference, time_budget=args.time_budget,
-                       vary=vary, roi=None, out_dir=args.out, backend=args.backend))
+                       vary=vary, roi=args.roi, out_dir=args.out, backend=args.backend))
     return 0
 
 
