@@ -103,3 +103,51 @@ class PointBatch:
         if not batches:
             return PointBatch(np.zeros(0, POINT_DTYPE))
         return PointBatch(np.concatenate([b.data for b in batches]))
+
+
+SURFACE_PHOTON_DTYPE = np.dtype([
+    # Filled by the shooter at each diffuse hit that direct lighting cannot see (the course's
+    # storeSurfacePhoton; which hits those are: beamviz/shoot/shooter.py, docs/numerics.md):
+    ("position", np.float64, 3),   # hit point on the surface, world space, m
+    ("normal", np.float64, 3),     # unit geometric normal turned toward the arriving photon
+    ("direction", np.float64, 3),  # unit travel direction arriving at the surface
+    ("power", np.float64, 3),      # incident flux (before the albedo), W
+    ("surface", np.int32),         # surface id (row of the prepared surface table)
+    ("bounce", np.int32),          # scattering events before the hit (≥ 1)
+])
+
+
+@dataclass(frozen=True)
+class SurfacePhotonBatch:
+    """One pass's surface photons: the flux arriving at diffuse surfaces by indirect paths.
+    The radiance estimate is L = (albedo/π) Σ K_r(d) Φ (beamviz/estimators/surface_photons)."""
+
+    data: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, field: str) -> np.ndarray:
+        return self.data[field]
+
+    @staticmethod
+    def empty() -> SurfacePhotonBatch:
+        return SurfacePhotonBatch(np.zeros(0, SURFACE_PHOTON_DTYPE))
+
+    @staticmethod
+    def build(position, normal, direction, power, surface, bounce) -> SurfacePhotonBatch:
+        """Assemble a batch, keeping photons that are finite and carry power (firewall)."""
+        data = np.zeros(len(position), SURFACE_PHOTON_DTYPE)
+        data["position"], data["normal"], data["direction"] = position, normal, direction
+        data["power"], data["surface"], data["bounce"] = power, surface, bounce
+        finite = (np.all(np.isfinite(data["position"]), axis=1)
+                  & np.all(np.isfinite(data["power"]), axis=1))
+        data["power"][~finite] = 0.0  # no comparison ever sees a NaN
+        keep = finite & np.all(data["power"] >= 0, axis=1) & np.any(data["power"] > 0, axis=1)
+        return SurfacePhotonBatch(data[keep])
+
+    @staticmethod
+    def concatenate(batches: list[SurfacePhotonBatch]) -> SurfacePhotonBatch:
+        if not batches:
+            return SurfacePhotonBatch.empty()
+        return SurfacePhotonBatch(np.concatenate([b.data for b in batches]))

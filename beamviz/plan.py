@@ -105,7 +105,31 @@ def plan_for(prepared: PreparedScene) -> Plan:
                         f"{cam.focus_distance:g} m, one lens sample per pass")
            if cam.lens_radius > 0 else Effect(False, "pinhole camera (lens_radius = 0)"))
     specular = int(np.sum(np.isin(prepared.surfaces.kind, (MIRROR, DIELECTRIC))))
-    photons = Effect(False, "indirect light on surfaces is not simulated yet"
-                            + (f" ({diffuse} diffuse surface(s) could receive it)"
-                               if diffuse and (beams.on or specular) else ""))
+    photons = _surface_photons(prepared, diffuse=diffuse, specular=specular,
+                               scattering=scattering, lit=lit)
     return Plan(beams, multi, surface, atten, hetero, shadows, dof, photons)
+
+
+def _surface_photons(prepared: PreparedScene, *, diffuse: int, specular: int,
+                     scattering: list[str], lit: bool) -> Effect:
+    """Surface photons carry the light on diffuse surfaces that the direct term cannot see:
+    whatever arrives after a scattering event (a medium collision, a diffuse bounce, a mirror
+    or a dielectric; beamviz/shoot/shooter.py). Every such event counts towards max_bounces,
+    so with max_bounces = 0 no photon can arrive indirectly; with a diffuse surface and
+    max_bounces ≥ 1 one always can (light bounces off the diffuse surfaces themselves)."""
+    s = prepared.settings
+    if not diffuse:
+        return Effect(False, "no diffuse surface")
+    if not lit:
+        return Effect(False, "every light has zero power")
+    if s.max_bounces == 0:
+        return Effect(False, "max_bounces = 0: light reaches surfaces only directly (a mirror "
+                             "or dielectric counts as a bounce)")
+    via = ["diffuse interreflection"]
+    if scattering:
+        via.append(f"in-scattering from {', '.join(scattering)}")
+    if specular:
+        via.append(f"caustics via {specular} mirror/dielectric surface(s)")
+    return Effect(True, f"indirect light on {diffuse} diffuse surface(s): {'; '.join(via)}; "
+                        f"2D kernel, radius {prepared.surface_radius:.3g} m, "
+                        f"α = {s.surface_alpha:g}")

@@ -1,8 +1,9 @@
 """The progressive renderer: `Renderer.run_pass(i)` shoots, evaluates and accumulates pass i.
 
 It joins the CPU shooter with a backend that turns beams into a pass image (the CPU reference
-or the GPU rasterizer); the radius comes from the one schedule function and the displayed
-image is the float64 running average of the passes.
+or the GPU rasterizer); the radii (the beams' and the surface photons', each with its blur
+dimension) come from the one schedule function and the displayed image is the float64
+running average of the passes.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
+from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
 from beamviz.plan import STAGES, plan_for
 from beamviz.progressive import RunningAverage, radius_at
@@ -24,6 +25,7 @@ from beamviz.shoot.rng import STREAM_CAMERA, STREAM_LENS, pass_rng
 from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
 
 BB1D_DIMENSION = 1  # blur dimension of the GPU's Beam×Beam 1D estimate
+SURFACE_DIMENSION = 2  # blur dimension of the surface photons' disc kernel (theory.md §3.1)
 
 
 class Backend(Protocol):
@@ -34,7 +36,9 @@ class Backend(Protocol):
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
-                    camera: PinholeCamera | None = None) -> np.ndarray: ...
+                    camera: PinholeCamera | None = None, *,
+                    surface_photons: SurfacePhotonBatch | None = None,
+                    surface_radius: float = 0.0) -> np.ndarray: ...
 
     def close(self) -> None: ...
 
@@ -59,12 +63,14 @@ def pass_camera(prepared: PreparedScene, pass_index: int) -> PinholeCamera:
 def shoot_for_pass(prepared: PreparedScene, pass_index: int, *, needs_points: bool,
                    shoot: bool | None = None) -> ShotPass:
     """The light paths of pass i (a pure function of the scene, seed and i, safe to run on a
-    worker thread), or an empty pass where the plan (or `shoot = False`) says nothing in
-    the scene scatters light."""
+    worker thread), with surface photons where the plan asks for them, or an empty pass
+    where the plan (or `shoot = False`) says no light path is needed."""
+    plan = plan_for(prepared)
     if shoot is None:
-        shoot = plan_for(prepared).photon_beams.on
+        shoot = plan.photon_beams.on or plan.surface_photons.on
     if shoot:
-        return shoot_pass(prepared, pass_index, store_points=needs_points)
+        return shoot_pass(prepared, pass_index, store_points=needs_points,
+                          store_surface_photons=plan.surface_photons.on)
     return ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
 
 
@@ -98,7 +104,8 @@ class Renderer:
         unknown = force - set(STAGES)
         if unknown:
             raise ValueError(f"unknown stage(s) {sorted(unknown)}; stages: {', '.join(STAGES)}")
-        self.shoot = self.plan.photon_beams.on or "photon_beams" in force
+        self.shoot = (self.plan.photon_beams.on or self.plan.surface_photons.on
+                      or "photon_beams" in force)
         cam = prepared.camera
         self.average = RunningAverage((cam.height, cam.width, 3))
         self.counters = Counters()
@@ -107,6 +114,12 @@ class Renderer:
     def radius(self, pass_index: int) -> float:
         s = self.prepared.settings
         return radius_at(pass_index, s.radius, s.alpha, self.backend.blur_dimension)
+
+    def surface_radius(self, pass_index: int) -> float:
+        """The surface photons' kernel radius of pass i: r_{i+1}² = r_i² (i+α)/(i+1)."""
+        s = self.prepared.settings
+        return radius_at(pass_index, self.prepared.surface_radius, s.surface_alpha,
+                         SURFACE_DIMENSION)
 
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
@@ -122,7 +135,9 @@ class Renderer:
         radius = self.radius(pass_index)
         image = self.backend.render_pass(shot.beams, radius,
                                          pass_jitter(self.prepared, pass_index), shot.points,
-                                         pass_index, pass_camera(self.prepared, pass_index))
+                                         pass_index, pass_camera(self.prepared, pass_index),
+                                         surface_photons=shot.surface_photons,
+                                         surface_radius=self.surface_radius(pass_index))
         t2 = time.perf_counter()
         finite = np.isfinite(image)
         if not finite.all():  # firewall: one NaN would poison the average forever
@@ -135,7 +150,7 @@ class Renderer:
         c.add("Shooter/volume photons", len(shot.points))
         c.add("Beams/drawn", len(shot.beams))
         c.values["Deep shadow maps/built"] = getattr(self.backend, "shadow_maps_built", 0)
-        c.add("Surface photons/stored", 0)  # surfaces get direct light only
+        c.add("Surface photons/stored", len(shot.surface_photons))
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
         c.add("Time/shoot s", shoot_seconds)
         c.add(f"Time/{self.backend.name} s", t2 - t1)

@@ -1,8 +1,9 @@
 """The CPU reference backend: evaluates one pass's image in float64 from its beams.
 
 Medium radiance comes from the Beam×Beam 1D estimator against every camera ray; surfaces add
-direct light from the lights; both are attenuated along the camera ray through every medium
-it crosses. This is the ground truth the GPU backend is compared with.
+direct light from the lights and indirect light from surface photons; all are attenuated
+along the camera ray through every medium it crosses. This is the ground truth the GPU
+backend is compared with.
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
+from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
 from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
+from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.hetero.tracking import march_step
 from beamviz.scene.prepare import PreparedScene
@@ -29,7 +31,8 @@ class CameraFrame:
 
     directions : (H*W, 3) unit pixel ray directions (row-major from the top-left).
     walk : media crossed and the first visible surface of each ray.
-    surface : (H*W, 3) direct light leaving the visible surfaces, attenuated to the eye.
+    surface : (H*W, 3) direct light (and, when given, surface photons' indirect light)
+        leaving the visible surfaces, attenuated to the eye.
     grid_depth : the rays' optical depth through grid media (None without grid media).
     """
 
@@ -41,10 +44,13 @@ class CameraFrame:
 
 def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
                  shade_surfaces: bool = True, march_offset: float = 0.5,
-                 camera: PinholeCamera | None = None) -> CameraFrame:
+                 camera: PinholeCamera | None = None,
+                 surface_photons: SurfacePhotonBatch | None = None,
+                 surface_radius: float = 0.0) -> CameraFrame:
     """Trace the pixel rays of a pass (from `camera`, default the scene's): media, first
     surfaces, the ray-marched optical depth of grid media (samples shifted by `march_offset`
-    of a step), and (unless another stage shades them) direct surface light."""
+    of a step), and (unless another stage shades them) direct surface light plus the
+    indirect light of `surface_photons` gathered with radius `surface_radius`."""
     cam = prepared.camera if camera is None else camera
     media = prepared.media
     directions = cam.pixel_directions(jitter)
@@ -58,15 +64,37 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
                                  offset=march_offset)
     if not shade_surfaces:
         return CameraFrame(directions, w, np.zeros_like(directions), grid_depth)
-    hit = np.isfinite(w.end_t)
-    end = np.where(hit, w.end_t, 0.0)
-    points = cam.position + directions * end[:, None]
+    frame = CameraFrame(directions, w, np.zeros_like(directions), grid_depth)
+    points = _visible_points(cam, frame)
     surface = direct_radiance(prepared, points, w.end_triangle, directions)
-    tau = w.optical_depth(media.sigma_t_uniform, end)
-    if grid_depth is not None:
-        tau += grid_depth.at(np.arange(len(end)), end)[:, None]
-    surface *= exp_neg(tau)
+    if surface_photons is not None and len(surface_photons):
+        surface += photon_radiance(prepared, points, w.end_triangle, directions,
+                                   surface_photons, surface_radius, prepared.settings.kernel)
+    surface *= _camera_transmittance(prepared, frame)
     return CameraFrame(directions, w, surface, grid_depth)
+
+
+def _visible_points(cam: PinholeCamera, frame: CameraFrame) -> np.ndarray:
+    end = np.where(np.isfinite(frame.walk.end_t), frame.walk.end_t, 0.0)
+    return cam.position + frame.directions * end[:, None]
+
+
+def _camera_transmittance(prepared: PreparedScene, frame: CameraFrame) -> np.ndarray:
+    """Tr(eye→first surface) (N, 3) through every medium the ray crosses."""
+    end = np.where(np.isfinite(frame.walk.end_t), frame.walk.end_t, 0.0)
+    tau = frame.walk.optical_depth(prepared.media.sigma_t_uniform, end)
+    if frame.grid_depth is not None:
+        tau += frame.grid_depth.at(np.arange(len(end)), end)[:, None]
+    return exp_neg(tau)
+
+
+def surface_photon_light(prepared: PreparedScene, cam: PinholeCamera, frame: CameraFrame,
+                         photons: SurfacePhotonBatch, radius: float) -> np.ndarray:
+    """Indirect light (H*W, 3) of `photons` leaving the surfaces of `frame` (traced from
+    `cam`), attenuated to the eye: the surface photon term of `trace_camera` on its own."""
+    light = photon_radiance(prepared, _visible_points(cam, frame), frame.walk.end_triangle,
+                            frame.directions, photons, radius, prepared.settings.kernel)
+    return light * _camera_transmittance(prepared, frame)
 
 
 class CpuBackend:
@@ -83,13 +111,17 @@ class CpuBackend:
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
-                    camera: PinholeCamera | None = None) -> np.ndarray:
-        """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light, seen
-        from `camera` (default the scene's; a lens camera for depth of field)."""
+                    camera: PinholeCamera | None = None, *,
+                    surface_photons: SurfacePhotonBatch | None = None,
+                    surface_radius: float = 0.0) -> np.ndarray:
+        """Image (H, W, 3) float64 of one pass: medium radiance + direct surface light +
+        the indirect light of `surface_photons` (kernel radius `surface_radius`), seen from
+        `camera` (default the scene's; a lens camera for depth of field)."""
         p = self.prepared
         cam = p.camera if camera is None else camera
         rng = pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR)
-        frame = trace_camera(p, jitter, march_offset=float(rng.random()), camera=cam)
+        frame = trace_camera(p, jitter, march_offset=float(rng.random()), camera=cam,
+                             surface_photons=surface_photons, surface_radius=surface_radius)
         inputs = registry.EstimateInputs(
             cam.position, frame.directions, frame.walk, beams,
             points if points is not None else PointBatch.concatenate([]), p.media, radius,

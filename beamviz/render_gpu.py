@@ -19,7 +19,7 @@ from collections import defaultdict
 import moderngl
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
+from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
@@ -30,7 +30,7 @@ from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
-from beamviz.render_cpu import trace_camera
+from beamviz.render_cpu import surface_photon_light, trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
 
@@ -63,9 +63,12 @@ class GpuBackend:
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
-                    camera: PinholeCamera | None = None) -> np.ndarray:
+                    camera: PinholeCamera | None = None, *,
+                    surface_photons: SurfacePhotonBatch | None = None,
+                    surface_radius: float = 0.0) -> np.ndarray:
         """Image (H, W, 3) of one pass seen from `camera` (default the scene's; a lens camera
-        for depth of field); `points` are unused (beams only)."""
+        for depth of field); `points` are unused (beams only); `surface_photons` add their
+        indirect light with kernel radius `surface_radius`."""
         p = self.prepared
         cam = p.camera if camera is None else camera
         clock = time.perf_counter
@@ -100,6 +103,9 @@ class GpuBackend:
         for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
                                ("readback", t4 - t3)):
             self.stage_seconds[stage] += seconds
+        if surface_photons is not None and len(surface_photons):
+            surface = surface + surface_photon_light(p, cam, frame, surface_photons,
+                                                     surface_radius).reshape(surface.shape)
         return medium + surface
 
     def build_shadow_map(self, pass_index: int, radius: float,

@@ -214,6 +214,10 @@ def _render(t: _Table) -> m.RenderSettings:
         jitter=t.boolean("jitter", d.jitter),
         dsm_resolution=t.integer("dsm_resolution", d.dsm_resolution, low=1),
         dsm_slices=t.integer("dsm_slices", d.dsm_slices, low=1),
+        surface_radius=(t.number("surface_radius", low=0.0, low_open=True)
+                        if t.has("surface_radius") else None),
+        surface_alpha=t.number("surface_alpha", d.surface_alpha, low=0.0, high=1.0,
+                               low_open=True),
     )
 
 

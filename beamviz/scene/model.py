@@ -53,6 +53,9 @@ class RenderSettings:
     dsm_resolution : texels of the GPU's deep shadow map across the longer image side at
         pass 1 (grid media only); the map refines as the radius shrinks.
     dsm_slices : depth samples of that map at pass 1.
+    surface_radius : initial (pass 1) radius r_1 of the surface photons' 2D kernel in metres;
+        None (the default) takes SURFACE_RADIUS_FRACTION of the scene's extent (prepare.py).
+    surface_alpha : the surface photons' radius reduction in (0, 1]: r_{i+1}² = r_i² (i+α)/(i+1).
     """
 
     passes: int = 64
@@ -65,6 +68,8 @@ class RenderSettings:
     jitter: bool = True
     dsm_resolution: int = 64
     dsm_slices: int = 64
+    surface_radius: float | None = None
+    surface_alpha: float = 0.75
 
 
 @dataclass(frozen=True)

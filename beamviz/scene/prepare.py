@@ -25,6 +25,11 @@ VACUUM = -1
 NULL, DIFFUSE, MIRROR, DIELECTRIC = 0, 1, 2, 3
 LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL = 0, 1, 2
 
+# Default pass-1 surface photon radius as a fraction of the scene's extent (the diagonal of
+# its bounds). UPBP's scripts use 0.0015 at 800² with millions of photons per iteration;
+# beamviz's scenes trace 10⁴ paths per pass, so the default is wider (docs/scene-format.md).
+SURFACE_RADIUS_FRACTION = 0.01
+
 # A fixed, irrational-looking direction for inside/outside queries, so it is unlikely to
 # graze an edge of axis-aligned geometry.
 _PROBE_DIR = np.array([0.5773502691896258, 0.5831237718815221, 0.5714910599372694])
@@ -155,6 +160,13 @@ class PreparedScene:
     @property
     def extent(self) -> float:
         return float(np.linalg.norm(self.bounds[1] - self.bounds[0]))
+
+    @property
+    def surface_radius(self) -> float:
+        """Pass-1 radius of the surface photons' kernel, m: the authored one, else
+        SURFACE_RADIUS_FRACTION × the extent (the diagonal of the scene's bounds)."""
+        r = self.settings.surface_radius
+        return float(r) if r is not None else SURFACE_RADIUS_FRACTION * (self.extent or 1.0)
 
     def medium_at(self, points: np.ndarray) -> np.ndarray:
         """Medium id (N,) at each point (N, 3): the side of the first surface hit along a

@@ -8,6 +8,16 @@ sampling, weight σs/σt) or reaches the surface (diffuse, mirror, dielectric, o
 boundary it crosses). Russian roulette ends low-power paths; `max_bounces` caps the number of
 scattering events. Every change of power is booked in an `EnergyLedger`, so a pass's emitted
 flux equals what it absorbed, lost and let escape.
+
+Surface photons (the course's storeSurfacePhoton), when asked for, keep the flux arriving at
+a diffuse hit, but only where direct lighting cannot see it. The direct term
+(estimators/surface_direct.py, and its GPU twin) sends shadow rays that cross NULL
+boundaries with the media's transmittance and stop at every diffuse, mirror or dielectric
+surface; so a photon whose path so far had no scattering event (it left the light and
+crossed only NULL boundaries, uncollided: `bounce == 0`) is already in the direct term and is
+not stored, and every other diffuse hit (after a medium collision, a diffuse bounce, a
+mirror or a dielectric: `bounce >= 1`) is stored. Light via mirrors and glass (caustics)
+thus comes from photons only, and nothing is counted twice.
 """
 
 from __future__ import annotations
@@ -17,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
+from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.hetero.tracking import delta_track
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM, PreparedScene
@@ -52,12 +62,14 @@ class EnergyLedger:
 
 @dataclass(frozen=True)
 class ShotPass:
-    """The shooter's output for one pass (`points` is empty unless asked for)."""
+    """The shooter's output for one pass (`points` and `surface_photons` are empty unless
+    asked for)."""
 
     beams: BeamBatch
     ledger: EnergyLedger
     paths: int
     points: PointBatch
+    surface_photons: SurfacePhotonBatch = field(default_factory=SurfacePhotonBatch.empty)
 
 
 class _Paths:
@@ -82,12 +94,14 @@ class _Paths:
 
 
 def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None, *,
-               store_points: bool = False) -> ShotPass:
+               store_points: bool = False, store_surface_photons: bool = False) -> ShotPass:
     """Trace `n_paths` light paths (default: the scene's beams_per_pass) for pass `pass_index`.
 
     The random stream depends only on (seed, pass_index), so the same pass always gives the
-    same beams (and the same points: storing them draws no random numbers).
-    `store_points` also keeps a volume photon at every medium collision.
+    same beams (and the same points and surface photons: storing them draws no random
+    numbers). `store_points` also keeps a volume photon at every medium collision;
+    `store_surface_photons` a surface photon at every diffuse hit after a scattering event
+    (see the module docstring).
     """
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
@@ -105,6 +119,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     eps = prepared.ray_epsilon
     beams: list[BeamBatch] = []
     points: list[PointBatch] = []
+    photons: list[SurfacePhotonBatch] | None = [] if store_surface_photons else None
 
     for _ in range(MAX_STEPS):
         if len(paths) == 0:
@@ -161,7 +176,8 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         scattered = collide.copy()
         surface_event = np.zeros(len(paths), bool)
         if surface.any():
-            surface_event = _surface_interaction(prepared, paths, surface, t, tri, u, ledger, eps)
+            surface_event = _surface_interaction(prepared, paths, surface, t, tri, u, ledger, eps,
+                                                 photons)
             scattered |= surface_event
         alive = ~escaped
 
@@ -194,13 +210,16 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
-    return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points))
+    return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points),
+                    SurfacePhotonBatch.concatenate(photons or []))
 
 
 def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarray,
                          t: np.ndarray, tri: np.ndarray, u: np.ndarray, ledger: EnergyLedger,
-                         eps: float) -> np.ndarray:
-    """Move the paths in `mask` to their surface hit and scatter or cross there.
+                         eps: float, photons: list[SurfacePhotonBatch] | None = None) -> np.ndarray:
+    """Move the paths in `mask` to their surface hit and scatter or cross there; with a
+    `photons` list, append the surface photons of the diffuse hits that direct lighting
+    does not see (bounce ≥ 1, module docstring), with their incident flux.
 
     Returns the mask (over all paths) of those that had a scattering event (not NULL).
     """
@@ -222,6 +241,11 @@ def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarra
     diffuse = kind == DIFFUSE
     albedo = stab.albedo[surf[diffuse]]
     old = paths.power[idx[diffuse]]
+    if photons is not None:
+        indirect = paths.bounce[idx[diffuse]] >= 1
+        photons.append(SurfacePhotonBatch.build(
+            hit[diffuse][indirect], n_f[diffuse][indirect], wi[diffuse][indirect],
+            old[indirect], surf[diffuse][indirect], paths.bounce[idx[diffuse]][indirect]))
     paths.power[idx[diffuse]] = old * albedo
     ledger.absorbed_surface += (old * (1.0 - albedo)).sum(axis=0)
     new_dir[diffuse] = sample_diffuse(n_f[diffuse], u[idx[diffuse], 2], u[idx[diffuse], 3])

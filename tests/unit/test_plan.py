@@ -21,15 +21,15 @@ SCENES = Path(__file__).resolve().parents[2] / "scenes"
 # Expected plan of every bundled scene: (beams, multiple scattering, surface light,
 # attenuation, heterogeneous, shadow maps, depth of field, surface photons).
 EXPECTED = {
-    "spotlight_fog": (True, True, True, True, False, True, False, False),
-    "smoke_shaft": (True, True, True, True, True, True, False, False),
-    "bumpy_sphere": (True, True, True, True, False, True, False, False),
-    "lighthouse": (True, True, True, True, False, True, False, False),
+    "spotlight_fog": (True, True, True, True, False, True, False, True),
+    "smoke_shaft": (True, True, True, True, True, True, False, True),
+    "bumpy_sphere": (True, True, True, True, False, True, False, True),
+    "lighthouse": (True, True, True, True, False, True, False, True),
     "underwater": (True, True, False, True, False, False, False, False),
-    "cars": (True, True, True, True, False, True, True, False),
-    "cars_smoke": (True, True, True, True, True, True, True, False),
-    "flashlights": (True, True, True, True, False, True, True, False),
-    "disco": (True, True, True, True, False, True, True, False),
+    "cars": (True, True, True, True, False, True, True, True),
+    "cars_smoke": (True, True, True, True, True, True, True, True),
+    "flashlights": (True, True, True, True, False, True, True, True),
+    "disco": (True, True, True, True, False, True, True, True),
     "ocean": (True, True, False, True, False, False, False, False),
 }
 
