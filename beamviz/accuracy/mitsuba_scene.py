@@ -25,7 +25,12 @@ The mapping, and why each piece is exact:
 - **Media.** `homogeneous` with `sigma_t = σa + σs`, `albedo = σs/σt` and an `hg` phase
   function (Mitsuba evaluates HG at dot(wo, wi) with wi pointing back along the incident
   light, `1 + g² + 2g·dot`, so g > 0 is forward scattering, as in beamviz). A medium box is a
-  `cube` with a `null` BSDF and the medium as `interior`.
+  `cube` with a `null` BSDF and the medium as `interior`. A grid medium is `heterogeneous`:
+  its `sigma_t` a `gridvolume` of the density (`trilinear`, Mitsuba's grid indexed [z, y, x]),
+  mapped onto the grid's box, with `scale` = the grey σt and a constant `albedo` = σs/σt.
+  Mitsuba's trilinear lookup puts voxel values at voxel centres and clamps to the edge
+  voxels, as beamviz's does (the two agree to float32 rounding, checked by
+  tests/reference/test_mitsuba_scene.py).
 - **Surfaces.** Quads are `rectangle`s, spheres `sphere`s, boxes `cube`s, meshes the same
   triangles beamviz uses (a PLY written at load time). Diffuse and mirror BSDFs are wrapped in
   `twosided` (beamviz surfaces are two-sided; Mitsuba's are one-sided), dielectrics are
@@ -89,9 +94,11 @@ class MitsubaSpec:
     """A Mitsuba scene as plain data.
 
     scene : the `mi.load_dict` dictionary, except that transforms are written as
-        ``{"__matrix__": 4×4 nested list}`` and mesh shapes as ``{"type": "ply",
-        "__mesh__": k}`` (index into `meshes`), so it is JSON-able and hashable.
+        ``{"__matrix__": 4×4 nested list}``, mesh shapes as ``{"type": "ply",
+        "__mesh__": k}`` (index into `meshes`) and density grids as ``{"__volume__": k}``
+        (index into `volumes`), so it is JSON-able and hashable.
     meshes : (T, 3, 3) float64 triangles of the mesh shapes.
+    volumes : (nx, ny, nz) float32 density grids of the grid media.
     max_depth : the integrator's depth (also inside `scene`).
     notes : known differences from beamviz accepted for this scene (empty when exact).
     """
@@ -100,6 +107,7 @@ class MitsubaSpec:
     meshes: tuple[np.ndarray, ...]
     max_depth: int
     notes: tuple[str, ...]
+    volumes: tuple[np.ndarray, ...] = ()
 
     def fingerprint(self, **extra: Any) -> str:
         """SHA-256 of the description, the mesh triangles, the converter version and `extra`
@@ -109,12 +117,15 @@ class MitsubaSpec:
                                   "extra": extra}, sort_keys=True).encode())
         for tris in self.meshes:
             digest.update(np.ascontiguousarray(tris, np.float64).tobytes())
+        for grid in self.volumes:
+            digest.update(repr(grid.shape).encode())
+            digest.update(np.ascontiguousarray(grid, np.float32).tobytes())
         return digest.hexdigest()
 
     def with_sampler(self, spp: int) -> MitsubaSpec:
         scene = json.loads(json.dumps(self.scene))
         scene["sensor"]["sampler"]["sample_count"] = int(spp)
-        return MitsubaSpec(scene, self.meshes, self.max_depth, self.notes)
+        return MitsubaSpec(scene, self.meshes, self.max_depth, self.notes, self.volumes)
 
     def to_dict(self, workdir: str | Path) -> dict[str, Any]:
         """The `mi.load_dict` dictionary (Mitsuba's variant must be set); mesh PLY files are
@@ -132,6 +143,9 @@ class MitsubaSpec:
                     write_ply(path, self.meshes[node["__mesh__"]])
                     rest = {k: build(v) for k, v in node.items() if k != "__mesh__"}
                     return {**rest, "filename": str(path)}
+                if "__volume__" in node:
+                    grid = self.volumes[node["__volume__"]]
+                    return mi.VolumeGrid(np.ascontiguousarray(grid.transpose(2, 1, 0))[..., None])
                 return {k: build(v) for k, v in node.items()}
             return node
 
@@ -224,12 +238,8 @@ def _box_matrix(lo, hi) -> np.ndarray:
     return mat
 
 
-def _medium(medium: m.Medium, index: int, source: str) -> dict[str, Any]:
-    if not isinstance(medium, m.HomogeneousMedium):
-        raise UnsupportedFeatureError(
-            source, f"medium[{index}]",
-            f"a {medium.type!r} (heterogeneous) medium is not mapped to Mitsuba yet; the "
-            "reference renders homogeneous media only")
+def _medium(medium: m.Medium, index: int, prepared: PreparedScene,
+            volumes: list[np.ndarray]) -> dict[str, Any]:
     sa, ss = np.asarray(medium.sigma_a, float), np.asarray(medium.sigma_s, float)
     st = sa + ss
     albedo = np.divide(ss, st, out=np.zeros(3), where=st > 0)
@@ -238,6 +248,16 @@ def _medium(medium: m.Medium, index: int, source: str) -> dict[str, Any]:
     # Mitsuba reads an RGB σt as a reflectance (each channel must be in [0, 1]), so the
     # channels are written relative to the largest one, which goes into `scale`.
     scale = float(st.max()) if st.max() > 0 else 1.0
+    if isinstance(medium, m.GridMedium):
+        volumes.append(prepared.media.grids[index])
+        lo, hi = prepared.media.grid_min[index], prepared.media.grid_max[index]
+        unit_to_box = np.diag([*(hi - lo), 1.0])  # gridvolume's [0, 1]³ onto the grid box
+        unit_to_box[:3, 3] = lo
+        density = {"type": "gridvolume", "grid": {"__volume__": len(volumes) - 1},
+                   "filter_type": "trilinear", "to_world": _matrix(unit_to_box)}
+        # Extinction is grey (the loader checks), so σt(x) = scale · density(x) exactly.
+        return {"type": "heterogeneous", "sigma_t": density, "albedo": _rgb(albedo),
+                "scale": scale, "phase": phase, "sample_emitters": True}
     return {"type": "homogeneous", "sigma_t": _rgb(st / scale), "albedo": _rgb(albedo),
             "scale": scale, "phase": phase, "sample_emitters": True}
 
@@ -277,8 +297,9 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
     max_depth = mitsuba_max_depth(max_bounces)
     out: dict[str, Any] = {"type": "scene",
                            "integrator": {"type": "volpath", "max_depth": max_depth}}
+    volumes: list[np.ndarray] = []
     for i, medium in enumerate(scene.media):
-        out[f"medium{i}"] = _medium(medium, i, source)
+        out[f"medium{i}"] = _medium(medium, i, prepared, volumes)
 
     cam = scene.camera
     extent = max(prepared.extent, 1e-6)
@@ -336,7 +357,7 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
                                      "interior": _ref(i),
                                      "to_world": _matrix(_box_matrix(medium.box.min,
                                                                      medium.box.max))}
-    return MitsubaSpec(out, tuple(meshes), max_depth, tuple(notes))
+    return MitsubaSpec(out, tuple(meshes), max_depth, tuple(notes), tuple(volumes))
 
 
 def _visible_surfaces(prepared: PreparedScene) -> set[int]:

@@ -57,6 +57,27 @@ SPOT_MULTIPLE: dict[str, Any] = {
                 "box": {"min": [-1.0, -1.0, -1.0], "max": [1.0, 1.2, 1.0]}}],
 }
 
+# The spot into a box of procedural smoke (a grid medium: delta tracking, density read at the
+# blur point, ray-marched transmittance) with a diffuse floor below it; chromatic albedo with
+# grey extinction, single scattering.
+SPOT_INTO_SMOKE: dict[str, Any] = {
+    "film": {"width": 32, "height": 32},
+    "camera": {"position": [0.0, 0.5, 4.0], "look_at": [0.0, 0.3, 0.0], "fov": 45},
+    "render": {"passes": 64, "beams_per_pass": 20000, "radius": 0.03, "alpha": 0.8,
+               "max_bounces": 0, "seed": 4, "dsm_resolution": 32, "dsm_slices": 32},
+    "light": [{"type": "spot", "position": [0.2, 2.5, 0.1], "direction": [-0.1, -1.0, 0.0],
+               "cone_angle": 25, "power": [30.0, 25.0, 20.0]}],
+    "medium": [{"name": "smoke", "type": "grid", "sigma_a": [0.2, 0.3, 0.4],
+                "sigma_s": [1.0, 0.9, 0.8], "g": 0.3,
+                "box": {"min": [-1.0, -1.0, -1.0], "max": [1.0, 1.5, 1.0]},
+                "noise": {"seed": 3, "resolution": [16, 16, 16], "frequency": 2.0,
+                          "octaves": 2, "threshold": 0.2}}],
+    "shape": [
+        {"type": "quad", "center": [0.0, -1.2, 0.0], "normal": [0.0, 1.0, 0.0],
+         "size": [3.0, 3.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
+    ],
+}
+
 # No medium: direct light only, on a floor with an asymmetric arrangement (a tall block on
 # the left, a low one at the back right) lit by an off-centre spot and a point light. Checks
 # the spot's intensity and hard edge, the point light, and the image orientation.

@@ -34,6 +34,29 @@ def test_max_depth_counts_the_camera_side_interaction():
     assert spec.scene["integrator"] == {"type": "volpath", "max_depth": 6}
 
 
+def test_grid_density_reads_the_same_field(mi, tmp_path):
+    """Mitsuba's `gridvolume` (trilinear, [z, y, x] data on the grid's box) returns beamviz's
+    density at any point: voxel centres, clamping at the faces and the axis order all agree
+    (a transposed grid or a half-voxel shift is off by tens of percent)."""
+    prepared = prepare(scenes.build(scenes.SPOT_INTO_SMOKE))
+    spec = convert(prepared)
+    medium = spec.scene["medium0"]
+    assert medium["type"] == "heterogeneous"
+    volume = mi.load_dict(spec.to_dict(tmp_path)["medium0"]["sigma_t"])
+    lo, hi = prepared.media.grid_min[0], prepared.media.grid_max[0]
+    points = lo + np.random.default_rng(1).random((300, 3)) * (hi - lo)
+    points[:20, 0] = lo[0] + 1e-4  # next to a face: the clamped edge voxels
+    theirs = []
+    for p in points:
+        it = mi.Interaction3f()
+        it.p = mi.ScalarPoint3f(*p)
+        theirs.append(volume.eval_1(it))
+    ours = prepared.media.density(0, points)
+    assert np.max(np.abs(np.array(theirs) - ours)) < 1e-5 * max(float(ours.max()), 1.0)
+    st = prepared.scene.media[0].sigma_a[0] + prepared.scene.media[0].sigma_s[0]
+    assert medium["scale"] == pytest.approx(st)
+
+
 def test_refuses_directional_light_naming_it():
     scene = scenes.build(scenes.DIRECT_ASYMMETRIC, **{"light.1": {
         "type": "directional", "direction": [0.0, -1.0, 0.0], "irradiance": 1.0,

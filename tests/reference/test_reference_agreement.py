@@ -11,7 +11,7 @@ to float32 rounding):
   into fog at 64 passes: −0.6 … −1.0 % (z ≈ −2.7) with the scene's seed 3; the same
   difference at radii 0.015 … 0.06 (so it is not the kernel's bias) and +0.04 … −0.35 % with
   seeds 4 … 7, so beamviz's pass noise; −0.2 … −0.3 % at 256 passes. Fog sphere +0.2 %,
-  multiple scattering +0.02 %.
+  multiple scattering +0.02 %, grid smoke +0.4 %.
 - block means (4×4 pixels): |z| below the two-sided 1 % level with a Šidák correction for
   the scenes without hard light edges in view (measured max 2.0 and 2.1 against ~3.9); the
   spot into fog has its cone's edges and the beam's entry face in view, where one jitter
@@ -80,4 +80,16 @@ def test_multiple_scattering(mi, make_backend):
     assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
     assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
     assert a.block_z_max < a.block_z_limit, a.describe()
+    assert a.block_rel_rmse < 0.025, a.describe()
+
+
+def test_spot_into_grid_smoke(mi, make_backend):
+    """A grid medium (Mitsuba `heterogeneous` with the same density grid): delta tracking,
+    the density at the blur point, transmittance through the grid on both legs (deep shadow
+    maps on the GPU, ray marching on the CPU) and the floor's direct light through it.
+    Measured (GPU): mean +0.39 % (z 1.6), block |z| max 2.2 against 4.0, block rel RMSE
+    1.3 %; the cone's edges are in view, so as for the fog box only the RMSE is bounded."""
+    a, *_ = _agreement(mi, make_backend, scenes.build(scenes.SPOT_INTO_SMOKE))
+    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
+    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
     assert a.block_rel_rmse < 0.025, a.describe()
