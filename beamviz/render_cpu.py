@@ -88,15 +88,6 @@ def _camera_transmittance(prepared: PreparedScene, frame: CameraFrame) -> np.nda
     return exp_neg(tau)
 
 
-def surface_photon_light(prepared: PreparedScene, cam: PinholeCamera, frame: CameraFrame,
-                         photons: SurfacePhotonBatch, radius: float) -> np.ndarray:
-    """Indirect light (H*W, 3) of `photons` leaving the surfaces of `frame` (traced from
-    `cam`), attenuated to the eye: the surface photon term of `trace_camera` on its own."""
-    light = photon_radiance(prepared, _visible_points(cam, frame), frame.walk.end_triangle,
-                            frame.directions, photons, radius, prepared.settings.kernel)
-    return light * _camera_transmittance(prepared, frame)
-
-
 class CpuBackend:
     """Float64 reference evaluation of a pass (see the module docstring), with any of the
     registered medium estimators (Beam×Beam 1D by default)."""

@@ -7,7 +7,9 @@ rasterizes the surfaces (visible distance, direct light with shadow maps and tra
 on both legs: analytic through homogeneous media, light-space deep shadow maps through
 grids); the beams are packed eye-relative into a reused instance buffer and the splat
 pass draws them, occluded by the surface distance, into an RGBA32F target; the targets are
-read back and added to the float64 running sum. Scenes whose surface lighting the GPU cannot
+read back and added to the float64 running sum. Surface photons, where the plan stores
+them, are splatted onto the visible diffuse surfaces into the same target
+(gpu/passes/surface_photons). Scenes whose surface lighting the GPU cannot
 do (media bounded by meshes) keep the CPU's surface shading.
 """
 
@@ -25,12 +27,13 @@ from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.gpu.passes.surface_photons import SurfacePhotonPass, pack_surface_photons
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
-from beamviz.render_cpu import surface_photon_light, trace_camera
+from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
 
@@ -60,6 +63,7 @@ class GpuBackend:
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
+        self.surface_photon_pass: SurfacePhotonPass | None = None  # made on first use
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -92,6 +96,8 @@ class GpuBackend:
         self.target.clear()
         self.beam_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
                                cam, radius, jitter, self.near, self.far)
+        if surface_photons is not None and len(surface_photons):
+            self._splat_surface_photons(surface_photons, surface_radius, cam, jitter)
         self.ctx.finish()
         t3 = clock()
         medium = self.target.read()[..., :3].astype(np.float64)
@@ -103,10 +109,18 @@ class GpuBackend:
         for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
                                ("readback", t4 - t3)):
             self.stage_seconds[stage] += seconds
-        if surface_photons is not None and len(surface_photons):
-            surface = surface + surface_photon_light(p, cam, frame, surface_photons,
-                                                     surface_radius).reshape(surface.shape)
         return medium + surface
+
+    def _splat_surface_photons(self, photons: SurfacePhotonBatch, radius: float,
+                               camera: PinholeCamera, jitter: tuple[float, float]) -> None:
+        """Add the photons' indirect light to the pass target, at the surfaces the surface
+        pass found this pass (gpu/passes/surface_photons)."""
+        if self.surface_photon_pass is None:
+            self.surface_photon_pass = SurfacePhotonPass(
+                self.ctx, self.shaders, kernel=self.prepared.settings.kernel, grid=self.grid)
+        self.surface_photon_pass.upload(pack_surface_photons(photons, camera.position))
+        self.surface_photon_pass.execute(self.target, self.surface_pass, self.camera_textures,
+                                         camera, radius, jitter, self.near, self.far)
 
     def build_shadow_map(self, pass_index: int, radius: float,
                          camera: PinholeCamera) -> ShadowMapPass:
@@ -119,6 +133,8 @@ class GpuBackend:
     def close(self) -> None:
         self.beam_pass.release()
         self.surface_pass.release()
+        if self.surface_photon_pass is not None:
+            self.surface_photon_pass.release()
         if self.grid is not None:
             self.grid.release()
         self.camera_textures.release()
