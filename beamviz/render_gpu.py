@@ -11,6 +11,10 @@ read back and added to the float64 running sum. Surface photons, where the plan 
 them, are splatted onto the visible diffuse surfaces into the same target
 (gpu/passes/surface_photons). Scenes whose surface lighting the GPU cannot
 do (media bounded by meshes) keep the CPU's surface shading.
+
+With `estimator="bp2d"` the medium term is the Beam×Point 2D estimate instead: the pass's
+volume photons are splatted as discs (gpu/passes/points) in place of the beams, with the
+r² radius rule; homogeneous media only, like the CPU estimator it mirrors.
 """
 
 from __future__ import annotations
@@ -23,10 +27,12 @@ import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
+from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
-from beamviz.gpu.layouts import pack_beams
+from beamviz.gpu.layouts import pack_beams, pack_points
 from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.gpu.passes.points import PointSplatPass
 from beamviz.gpu.passes.surface_photons import SurfacePhotonPass, pack_surface_photons
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
@@ -37,15 +43,33 @@ from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
 
+GPU_ESTIMATORS = ("bb1d", "bp2d")  # medium estimators with a splat pass (beams, points)
+
+
+def check_gpu_estimator(prepared: PreparedScene, estimator: str) -> None:
+    """Raise ValueError unless the GPU backend can draw `estimator` for this scene."""
+    registry.get(estimator)  # an unknown name says so, with the known ones
+    if estimator not in GPU_ESTIMATORS:
+        raise ValueError(f"estimator {estimator!r} has no GPU implementation; the GPU backend "
+                         f"draws {', '.join(GPU_ESTIMATORS)} (use the CPU backend)")
+    if estimator != "bb1d" and prepared.media.heterogeneous.any():
+        raise ValueError(f"estimator {estimator!r} supports homogeneous media only; this scene "
+                         "has grid media (use bb1d)")
+
 
 class GpuBackend:
     """Evaluates pass images with OpenGL (see the module docstring)."""
 
     name = "gpu"
-    blur_dimension = 1  # Beam×Beam 1D
-    needs_points = False
+    blur_dimension = 1  # Beam×Beam 1D; the estimator's own D otherwise (2 for bp2d)
+    needs_points = False  # True for bp2d
 
-    def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None) -> None:
+    def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None, *,
+                 estimator: str = "bb1d") -> None:
+        check_gpu_estimator(prepared, estimator)  # before any GL object is made
+        self.estimator = estimator
+        self.blur_dimension = registry.get(estimator).dimension
+        self.needs_points = registry.get(estimator).needs_points
         self.prepared = prepared
         self.owns_context = ctx is None
         self.ctx = create_headless() if ctx is None else ctx
@@ -55,8 +79,12 @@ class GpuBackend:
         self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
         self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \
             else None
-        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=prepared.settings.kernel,
-                                       grid=self.grid)
+        kernel = prepared.settings.kernel
+        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=kernel, grid=self.grid) \
+            if estimator == "bb1d" else None
+        self.point_pass = PointSplatPass(self.ctx, self.shaders, kernel=kernel) \
+            if estimator == "bp2d" else None
+        self.splat_pass = self.beam_pass or self.point_pass
         self.shadow_maps_built = 0
         self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
         self.surface_pass.grid = self.grid
@@ -71,8 +99,8 @@ class GpuBackend:
                     surface_photons: SurfacePhotonBatch | None = None,
                     surface_radius: float = 0.0) -> np.ndarray:
         """Image (H, W, 3) of one pass seen from `camera` (default the scene's; a lens camera
-        for depth of field); `points` are unused (beams only); `surface_photons` add their
-        indirect light with kernel radius `surface_radius`."""
+        for depth of field); the medium term splats `beams` (bb1d) or `points` (bp2d);
+        `surface_photons` add their indirect light with kernel radius `surface_radius`."""
         p = self.prepared
         cam = p.camera if camera is None else camera
         clock = time.perf_counter
@@ -80,7 +108,8 @@ class GpuBackend:
         t0 = clock()
         frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam)
         t1 = clock()
-        self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform)
+        self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform,
+                                    p.media.scatters if self.point_pass is not None else None)
         if self.grid is not None:
             self.grid.upload(self.build_shadow_map(pass_index, radius, cam))
             self.shadow_maps_built += 1
@@ -90,12 +119,17 @@ class GpuBackend:
                     p.media, p.lights, base=s.dsm_resolution, slices=s.dsm_slices,
                     shrink=radius / s.radius,
                     rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS)))
-        self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
+        if self.point_pass is not None:
+            self.point_pass.upload(pack_points(
+                points if points is not None else PointBatch.concatenate([]), cam.position,
+                p.media))
+        else:
+            self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
         self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)
         self.target.clear()
-        self.beam_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
-                               cam, radius, jitter, self.near, self.far)
+        self.splat_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
+                                cam, radius, jitter, self.near, self.far)
         if surface_photons is not None and len(surface_photons):
             self._splat_surface_photons(surface_photons, surface_radius, cam, jitter)
         self.ctx.finish()
@@ -131,7 +165,7 @@ class GpuBackend:
                          rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP))
 
     def close(self) -> None:
-        self.beam_pass.release()
+        self.splat_pass.release()
         self.surface_pass.release()
         if self.surface_photon_pass is not None:
             self.surface_photon_pass.release()

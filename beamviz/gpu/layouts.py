@@ -1,15 +1,16 @@
 """GPU data layouts, with Python as their single source of truth (STYLE.md rule 4).
 
-`BEAM_INSTANCE_DTYPE` is the per-instance vertex format of passes/beams.glsl; its field order
-is the attribute location order. Every eye-relative quantity is formed in float64 on the CPU
-and only then rounded to float32, so precision holds far from the origin (theory.md §6).
+`BEAM_INSTANCE_DTYPE` is the per-instance vertex format of passes/beams.glsl and
+`POINT_INSTANCE_DTYPE` that of passes/points.glsl; each one's field order is the attribute
+location order. Every eye-relative quantity is formed in float64 on the CPU and only then
+rounded to float32, so precision holds far from the origin (theory.md §6).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from beamviz.beams import BeamBatch
+from beamviz.beams import BeamBatch, PointBatch
 from beamviz.scene.prepare import MediaTable
 
 BEAM_INSTANCE_DTYPE = np.dtype([
@@ -30,20 +31,41 @@ BEAM_INSTANCE_ATTRIBUTES = (("in_start", 3), ("in_dir", 3), ("in_length", 1), ("
                             ("in_grid", 1))
 
 
-def beam_vertex_content(program, buffer) -> tuple:
-    """The (buffer, format, *names) tuple of moderngl.vertex_array for the beam instances.
+POINT_INSTANCE_DTYPE = np.dtype([
+    ("position", np.float32, 3),  # location 0: photon position - eye, m
+    ("dir", np.float32, 3),       # location 1: unit travel direction ω_i
+    ("flux", np.float32, 3),      # location 2: Φ_i, W (σs/σt already folded in, theory.md §1)
+    ("g", np.float32),            # location 3: HG asymmetry of the photon's medium
+])
+
+POINT_INSTANCE_ATTRIBUTES = (("in_position", 3), ("in_dir", 3), ("in_flux", 3), ("in_g", 1))
+
+
+def instance_vertex_content(program, buffer, attributes) -> tuple:
+    """The (buffer, format, *names) tuple of moderngl.vertex_array for per-instance records
+    whose attributes are `attributes` ((name, float count) in location order).
 
     Attributes a program variant does not use (the compiler drops them) are skipped as
     padding, so every variant reads the same buffer layout.
     """
     formats, names = [], []
-    for name, floats in BEAM_INSTANCE_ATTRIBUTES:
+    for name, floats in attributes:
         if name in program:
             formats.append(f"{floats}f")
             names.append(name)
         else:
             formats.append(f"{4 * floats}x")
     return (buffer, " ".join(formats) + " /i", *names)
+
+
+def beam_vertex_content(program, buffer) -> tuple:
+    """`instance_vertex_content` of the beam instances (BEAM_INSTANCE_DTYPE)."""
+    return instance_vertex_content(program, buffer, BEAM_INSTANCE_ATTRIBUTES)
+
+
+def point_vertex_content(program, buffer) -> tuple:
+    """`instance_vertex_content` of the photon point instances (POINT_INSTANCE_DTYPE)."""
+    return instance_vertex_content(program, buffer, POINT_INSTANCE_ATTRIBUTES)
 
 
 def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
@@ -69,3 +91,14 @@ def _pack(out: np.ndarray, beams: BeamBatch, eye: np.ndarray, media: MediaTable)
     out["sigma_t"] = media.sigma_t_uniform[medium]  # short beams in grids: Tr_b/pdf = 1
     out["g"] = media.g[medium]
     out["grid"] = media.heterogeneous[medium]
+
+
+def pack_points(points: PointBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
+    """Photon point instances (P,) of POINT_INSTANCE_DTYPE for a camera at `eye` (float64)."""
+    out = np.zeros(len(points), POINT_INSTANCE_DTYPE)
+    with np.errstate(under="ignore"):  # powers below float32's range flush to zero, as above
+        out["position"] = points["position"] - eye
+        out["dir"] = points["direction"]
+        out["flux"] = points["power"]
+        out["g"] = media.g[points["medium"]]
+    return out

@@ -3,7 +3,8 @@
 `PassTarget` is the RGBA32F image one pass is splatted into (cleared every pass; the float64
 running sum lives on the CPU, so thousands of passes lose no low bits). `CameraTextures`
 holds what the beam fragments need from the camera rays: the distance to the first visible
-surface and the optical depth at each medium boundary along the ray.
+surface and the optical depth at each medium boundary along the ray, and, for the
+point-data estimate, which of the ray's intervals lie in a scattering medium.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ class PassTarget:
 
 
 class CameraTextures:
-    """Surface distance (R32F) and optical-depth layers (RGBA32F array) of the pixel rays."""
+    """Surface distance (R32F) and optical-depth layers (RGBA32F array) of the pixel rays,
+    and optionally their scattering flags (R32F array, one layer per interval)."""
 
     def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
         self.ctx = ctx
@@ -59,9 +61,15 @@ class CameraTextures:
         self.surface_distance = ctx.texture((width, height), 1, dtype="f4")
         self.surface_distance.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.depth_layers: moderngl.TextureArray | None = None
+        self.scatter_layers: moderngl.TextureArray | None = None
         self.layers = 0
 
-    def upload(self, walk: Walk, sigma_t: np.ndarray) -> None:
+    def upload(self, walk: Walk, sigma_t: np.ndarray,
+               scatters: np.ndarray | None = None) -> None:
+        """Upload this pass's camera walk; σt (M, 3) per medium. With `scatters` ((M,) bool:
+        the medium scatters, `MediaTable.scatters`) also the scattering flag of every
+        interval, layer k = 1 where t_k ≤ t < t_(k+1) lies in a scattering medium (read by
+        common/camera_depth.glsl `camera_scatters`)."""
         width, height = self.size
         distance = np.minimum(walk.end_t, FAR).reshape(height, width).astype(np.float32)
         self.surface_distance.write(to_gl_rows(distance).tobytes())
@@ -78,12 +86,32 @@ class CameraTextures:
             self.depth_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.layers = layers
         self.depth_layers.write(np.ascontiguousarray(packed, np.float32).tobytes())
+        if scatters is not None:
+            self._upload_scatters(walk, scatters, layers)
+
+    def _upload_scatters(self, walk: Walk, scatters: np.ndarray, layers: int) -> None:
+        width, height = self.size
+        table = np.concatenate([np.asarray(scatters, bool), [False]])  # row -1: vacuum
+        flags = np.zeros((len(walk.end_t), layers), np.float32)
+        flags[:, :layers - 1] = table[walk.medium[:, :layers - 1]]
+        flags = flags.reshape(height, width, layers).transpose(2, 0, 1)[:, ::-1]
+        if self.scatter_layers is None or self.scatter_layers.size[2] != layers:
+            if self.scatter_layers is not None:
+                self.scatter_layers.release()
+            self.scatter_layers = self.ctx.texture_array((width, height, layers), 1, dtype="f4")
+            self.scatter_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.scatter_layers.write(np.ascontiguousarray(flags).tobytes())
 
     def bind_depth(self, unit: int) -> None:
         assert self.depth_layers is not None, "upload() before bind_depth()"
         self.depth_layers.use(unit)
 
+    def bind_scatters(self, unit: int) -> None:
+        assert self.scatter_layers is not None, "upload(..., scatters) before bind_scatters()"
+        self.scatter_layers.use(unit)
+
     def release(self) -> None:
         self.surface_distance.release()
-        if self.depth_layers is not None:
-            self.depth_layers.release()
+        for layers in (self.depth_layers, self.scatter_layers):
+            if layers is not None:
+                layers.release()

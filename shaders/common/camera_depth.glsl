@@ -8,6 +8,12 @@
 //   camera_optical_depth(texel, t) -> optical depth (rgb, >= 0) from the eye to distance t
 //                                     [m] along the ray of pixel `texel`; constant past the
 //                                     last boundary.
+//   camera_scatters(texel, t)      -> whether distance t [m] lies in an interval of that ray
+//                                     that is in a scattering medium (layer k of
+//                                     u_camera_scatters is 1 for t_k <= t < t_(k+1)); false
+//                                     past the last boundary. The point-data estimate
+//                                     counts photons only there, as the CPU's CameraLeg
+//                                     does (sigma_s = 0 elsewhere; theory.md 2.2).
 
 //
 // With GRID_MEDIA defined, the optical depth of the grid medium is added from this pass's
@@ -16,6 +22,7 @@
 
 uniform int u_layers;                   // boundaries stored per pixel
 uniform sampler2DArray u_camera_depth;  // layer k: (t_k, optical depth rgb at t_k)
+uniform sampler2DArray u_camera_scatters;  // layer k: 1 if interval [t_k, t_(k+1)) scatters
 
 #ifdef GRID_MEDIA
 uniform sampler3D u_grid_depth;  // (Wd, Hd, S + 1) optical depth, rows bottom-first
@@ -50,3 +57,13 @@ vec3 camera_optical_depth(ivec2 texel, float t) {
     return prev.yzw;
 }
 
+// Interval k holds t when t_k <= t < t_(k+1): the first boundary beyond t closes it (the
+// boundaries never decrease; t < 0 is the caller's to reject).
+bool camera_scatters(ivec2 texel, float t) {
+    for (int k = 1; k < u_layers; ++k) {
+        if (t < texelFetch(u_camera_depth, ivec3(texel, k), 0).x) {
+            return texelFetch(u_camera_scatters, ivec3(texel, k - 1), 0).r > 0.5;
+        }
+    }
+    return false;
+}

@@ -17,6 +17,11 @@
 //                               (float or vec3 x). x: a rate [1/length] (sigma_t, or kappa of
 //                               theory.md 2.7), any sign; L: a finite length >= 0. Result in
 //                               [length]; tends to L as x -> 0 (exactly L at x = 0).
+//   orthonormal_basis(n, e1, e2)
+//                            -> out e1, e2: unit vectors with (e1, e2, n) orthonormal, for a
+//                               unit n; continuous except across n.z = 0 and branch-free in
+//                               the vector maths (Duff et al. 2017, "Building an Orthonormal
+//                               Basis, Revisited").
 
 #include "common/constants.glsl"
 
@@ -72,4 +77,12 @@ float expm1_neg_over(float x, float L) {
 
 vec3 expm1_neg_over(vec3 x, float L) {
     return vec3(expm1_neg_over(x.r, L), expm1_neg_over(x.g, L), expm1_neg_over(x.b, L));
+}
+
+void orthonormal_basis(vec3 n, out vec3 e1, out vec3 e2) {
+    float sgn = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sgn + n.z);
+    float b = n.x * n.y * a;
+    e1 = vec3(1.0 + sgn * n.x * n.x * a, sgn * b, -sgn * n.x);
+    e2 = vec3(b, sgn + n.y * n.y * a, -n.y);
 }

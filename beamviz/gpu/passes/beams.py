@@ -9,13 +9,13 @@ import numpy as np
 from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
+from beamviz.gpu.instances import InstanceBuffer
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget, mat4_bytes
 from beamviz.progressive import RADIUS_MIN
 
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
-INITIAL_CAPACITY = 4096  # beams; the instance buffer doubles when a pass needs more
 
 
 class BeamSplatPass:
@@ -34,27 +34,20 @@ class BeamSplatPass:
             defines["PLAIN_FILL"] = None
         defines["RADIUS_MIN"] = RADIUS_MIN
         self.program = shaders.program(ctx, "passes/beams.glsl", defines)
-        self.capacity = 0
-        self.buffer: moderngl.Buffer | None = None
-        self.vao: moderngl.VertexArray | None = None
-        self.count = 0
-        self.reallocations = 0
+        self.instances = InstanceBuffer(ctx, self.program, BEAM_INSTANCE_DTYPE,
+                                        beam_vertex_content)
+
+    @property
+    def count(self) -> int:
+        return self.instances.count
+
+    @property
+    def reallocations(self) -> int:
+        return self.instances.reallocations
 
     def upload(self, instances: np.ndarray) -> None:
         """Write this pass's beams, growing (by doubling) only when they do not fit."""
-        assert instances.dtype == BEAM_INSTANCE_DTYPE
-        self.count = len(instances)
-        if self.count > self.capacity or self.buffer is None:
-            self.capacity = max(INITIAL_CAPACITY, self.capacity)
-            while self.capacity < self.count:
-                self.capacity *= 2
-            self._release_buffers()
-            self.buffer = self.ctx.buffer(reserve=self.capacity * BEAM_INSTANCE_DTYPE.itemsize)
-            self.vao = self.ctx.vertex_array(self.program,
-                                             [beam_vertex_content(self.program, self.buffer)])
-            self.reallocations += 1
-        if self.count:
-            self.buffer.write(instances.tobytes())
+        self.instances.upload(instances)
 
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -88,15 +81,8 @@ class BeamSplatPass:
         self.ctx.enable(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE
         self.ctx.blend_equation = moderngl.FUNC_ADD
-        self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)
+        self.instances.render(moderngl.TRIANGLE_STRIP, vertices=4)
         self.ctx.disable(moderngl.BLEND)
 
-    def _release_buffers(self) -> None:
-        if self.vao is not None:
-            self.vao.release()
-        if self.buffer is not None:
-            self.buffer.release()
-        self.vao = self.buffer = None
-
     def release(self) -> None:
-        self._release_buffers()
+        self.instances.release()

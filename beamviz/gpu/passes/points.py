@@ -1,0 +1,82 @@
+"""The photon point splat pass: camera-facing disc quads with the Beam×Point 2D kernel (the
+beam radiance estimate, passes/points.glsl), additively blended into the pass target.
+
+The GPU twin of `beamviz.estimators.points.bp2d`: the same photons, radius and kernel give
+the same image up to float32 rounding. Homogeneous media only (the camera leg's optical
+depth comes from `CameraTextures`' per-interval layers).
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from beamviz.camera import PinholeCamera
+from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
+from beamviz.gpu.instances import InstanceBuffer
+from beamviz.gpu.layouts import POINT_INSTANCE_DTYPE, point_vertex_content
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.gpu.targets import CameraTextures, PassTarget, mat4_bytes
+
+SURFACE_UNIT, DEPTH_UNIT, SCATTER_UNIT = 0, 1, 2
+
+
+class PointSplatPass:
+    """Owns the point program and its reusable instance buffer."""
+
+    def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str) -> None:
+        self.ctx = ctx
+        defines: dict = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        self.program = shaders.program(ctx, "passes/points.glsl", defines)
+        self.instances = InstanceBuffer(ctx, self.program, POINT_INSTANCE_DTYPE,
+                                        point_vertex_content)
+
+    @property
+    def count(self) -> int:
+        return self.instances.count
+
+    @property
+    def reallocations(self) -> int:
+        return self.instances.reallocations
+
+    def upload(self, instances: np.ndarray) -> None:
+        """Write this pass's photons (`layouts.pack_points`), growing the buffer only when
+        they do not fit."""
+        self.instances.upload(instances)
+
+    def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
+                camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
+                jitter: tuple[float, float], near: float, far: float) -> None:
+        """Splat the uploaded photons into `target`, occluded by `surface_distance` (R32F,
+        distance along each pixel ray to the first visible surface). `camera_textures` must
+        hold this pass's optical-depth and scattering layers (`upload(..., scatters)`)."""
+        if self.count == 0:
+            return
+        values = {
+            **pixel_ray_uniforms(camera, jitter),
+            "u_radius": radius,
+            "u_pixel_angle": 2.0 * camera.tan_half_fov / camera.height,
+            "u_layers": camera_textures.layers,
+            "u_surface_distance": SURFACE_UNIT,
+            "u_camera_depth": DEPTH_UNIT,
+            "u_camera_scatters": SCATTER_UNIT,
+        }
+        self.program["u_camera_to_clip"].write(mat4_bytes(
+            camera.world_to_clip_camera_relative(near, far, jitter)))
+        for name, value in values.items():
+            uniform = self.program.get(name, None)  # absent when the variant does not use it
+            if uniform is not None:
+                uniform.value = value
+        surface_distance.use(SURFACE_UNIT)
+        camera_textures.bind_depth(DEPTH_UNIT)
+        camera_textures.bind_scatters(SCATTER_UNIT)
+        target.fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
+        self.ctx.blend_equation = moderngl.FUNC_ADD
+        self.instances.render(moderngl.TRIANGLE_STRIP, vertices=4)
+        self.ctx.disable(moderngl.BLEND)
+
+    def release(self) -> None:
+        self.instances.release()
