@@ -31,6 +31,7 @@ EXPECTED = {
     "flashlights": (True, True, True, True, False, True, True, True),
     "disco": (True, True, True, True, False, True, True, True),
     "ocean": (True, True, False, True, False, False, False, False),
+    "caustic_box": (False, False, True, False, False, True, False, True),
 }
 
 
