@@ -102,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--kernel", choices=m.KERNELS)
     render.add_argument("--backend", choices=("gpu", "cpu"), default="gpu",
                         help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
+    render.add_argument("--estimator", default="bb1d", metavar="NAME",
+                        help="medium radiance estimator: bb1d (default) or bp2d on the GPU; "
+                             "any of compare's on the CPU (docs/estimators.md)")
     render.add_argument("--checkpoint", type=Path,
                         help="save the progressive state here (atomically) as passes finish")
     render.add_argument("--checkpoint-every", type=_positive_int, default=8, metavar="N",
@@ -133,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
 
-    compare = sub.add_parser("compare", help="render a scene with several estimators (CPU) and "
+    compare = sub.add_parser("compare", help="render a scene with several estimators and "
                                               "compare time and error")
     compare.add_argument("scene", type=Path)
     compare.add_argument("--estimators", default="bb1d,bp2d,pp3d",
@@ -149,6 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--height", type=_pixels)
     compare.add_argument("--out", type=Path, default=Path("compare"),
                          help="folder for the side-by-side PNG and the CSV")
+    compare.add_argument("--backend", choices=("cpu", "gpu"), default="cpu",
+                         help="cpu: every estimator, float64 (default); gpu: bb1d and bp2d "
+                              "as the GPU renders them")
+    compare.add_argument("--no-jitter", action="store_true",
+                         help="turn the per-pass pixel jitter off (isolates the estimators at "
+                              "equal time; give a reference without jitter too)")
 
     reference = sub.add_parser("reference", help="render a Mitsuba 3 reference of a scene "
                                                   "(the reference extra)")
@@ -196,16 +205,34 @@ def _check_output(path: Path, flag: str) -> None:
         raise BeamvizInputError(f"{flag} {path}: is a folder, expected a file name")
 
 
-def _make_backend(name: str, prepared):
+def _check_estimator(backend: str, estimator: str, prepared) -> None:
+    """An estimator the backend or the scene's media cannot do is an input error."""
+    from beamviz.estimators import registry
+
+    try:
+        registry.get(estimator)
+        if backend == "gpu":
+            from beamviz.render_gpu import check_gpu_estimator
+
+            check_gpu_estimator(prepared, estimator)
+        elif estimator != "bb1d" and prepared.media.heterogeneous.any():
+            raise ValueError(f"estimator {estimator!r} supports homogeneous media only; this "
+                             "scene has grid media (use bb1d)")
+    except ValueError as err:
+        raise BeamvizInputError(f"--estimator {estimator}: {err}") from None
+
+
+def _make_backend(name: str, prepared, estimator: str = "bb1d"):
     from beamviz.render_cpu import CpuBackend
 
+    _check_estimator(name, estimator, prepared)
     if name == "cpu":
-        return CpuBackend(prepared)
+        return CpuBackend(prepared, estimator=estimator)
     from beamviz.gpu.context import GpuUnavailable
     from beamviz.render_gpu import GpuBackend
 
     try:
-        return GpuBackend(prepared)
+        return GpuBackend(prepared, estimator=estimator)
     except GpuUnavailable as err:
         hint = "use --backend cpu to render without OpenGL"
         raise BackendUnavailableError(f"{err} ({hint})") from None
@@ -255,7 +282,9 @@ def _render(args: argparse.Namespace) -> int:
         _check_output(args.checkpoint, "--checkpoint")
     scene = _apply_overrides(load_scene(args.scene), args)
     check_memory(scene)
-    fingerprint = scene_hash(scene, args.backend)
+    # The estimator decides the pass images too (bb1d keeps the fingerprint it always had).
+    fingerprint = scene_hash(scene, args.backend if args.estimator == "bb1d"
+                             else f"{args.backend}/{args.estimator}")
     resume = None
     if args.resume is not None:
         resume = Checkpoint.load(args.resume)
@@ -266,7 +295,7 @@ def _render(args: argparse.Namespace) -> int:
     prepare_s = time.perf_counter() - t0
     live = None if args.reference is None else LiveError.open(args.reference, args.roi,
                                                                prepared)
-    renderer = Renderer(prepared, _make_backend(args.backend, prepared))
+    renderer = Renderer(prepared, _make_backend(args.backend, prepared, args.estimator))
     if resume is not None:
         renderer.average.restore(resume.total, resume.passes)
         renderer.last_radius = resume.radius
@@ -323,6 +352,7 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
         "scene": scene.source, "seed": scene.render.seed, "passes": done,
         "beams_per_pass": scene.render.beams_per_pass, "radius": scene.render.radius,
         "alpha": scene.render.alpha, "backend": renderer.backend.name,
+        "estimator": args.estimator,
         "complete": "no" if interrupted else "yes",
     }
     if done:
@@ -376,6 +406,7 @@ def _view(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from beamviz.compare import run_compare
     from beamviz.estimators.registry import ESTIMATORS
+    from beamviz.gpu.context import GpuUnavailable
     from beamviz.output.exr import read_exr
     from beamviz.scene.load import load_scene
 
@@ -393,8 +424,13 @@ def _compare(args: argparse.Namespace) -> int:
     film = replace(scene.film, width=args.width or scene.film.width,
                    height=args.height or scene.film.height)
     args.out.mkdir(parents=True, exist_ok=True)
-    print(run_compare(replace(scene, film=film), names, time_budget=args.time_budget,
-                      passes=args.passes, reference=reference, out_dir=args.out))
+    try:
+        table = run_compare(replace(scene, film=film), names, time_budget=args.time_budget,
+                            passes=args.passes, reference=reference, out_dir=args.out,
+                            jitter=False if args.no_jitter else None, backend=args.backend)
+    except GpuUnavailable as err:
+        raise BackendUnavailableError(f"{err} (use --backend cpu)") from None
+    print(table)
     return 0
 
 

@@ -1,10 +1,13 @@
-"""`beamviz compare`: render one scene with several CPU estimators at equal time or equal
-photon count and compare each with a reference image.
+"""`beamviz compare`: render one scene with several estimators at equal time or equal photon
+count and compare each with a reference image.
 
 Every estimator gets its own `Renderer(prepared, CpuBackend(prepared, estimator=name))` on
 the same prepared scene and seed, so pass i shoots the same light paths for all of them and
-the comparison isolates the estimator. The reference is given, or a long Beam×Beam 1D
-render (REFERENCE_FACTOR × the passes, or × the time budget, of the estimators).
+the comparison isolates the estimator. With `backend="gpu"` the estimators that the GPU
+draws (bb1d and bp2d, `render_gpu.GPU_ESTIMATORS`) run on `GpuBackend` instead, so beams
+and points can be compared at equal time where they would really run. The reference is
+given, or a long Beam×Beam 1D render on the same backend (REFERENCE_FACTOR × the passes, or
+× the time budget, of the estimators).
 
 Errors, over all pixels and channels, x = estimate, y = reference:
     relative RMSE = √(Σ (x - y)² / Σ y²)                  (scale-free, dominated by the
@@ -56,13 +59,14 @@ class CompareRow:
     dimension: int
     passes: int
     seconds: float  # wall time of the whole run (shooting + estimation)
-    estimate_seconds: float  # of which the estimator (CPU backend) took
+    estimate_seconds: float  # of which the backend's pass evaluation took
     light_paths: int
     beams: int
     points: int
     final_radius: float
     rel_rmse: float
     rel_mse: float
+    backend: str = "cpu"
 
 
 def relative_errors(image: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
@@ -83,9 +87,17 @@ def _prepare(scene: m.Scene | PreparedScene | str | os.PathLike) -> PreparedScen
     return prepare(load_scene(scene))
 
 
-def _render(prepared: PreparedScene, name: str, passes: int,
-            time_budget: float | None) -> tuple[np.ndarray, Renderer, float]:
-    renderer = Renderer(prepared, CpuBackend(prepared, estimator=name))
+def _backend(prepared: PreparedScene, name: str, backend: str):
+    if backend == "gpu":
+        from beamviz.render_gpu import GpuBackend
+
+        return GpuBackend(prepared, estimator=name)
+    return CpuBackend(prepared, estimator=name)
+
+
+def _render(prepared: PreparedScene, name: str, passes: int, time_budget: float | None,
+            backend: str = "cpu") -> tuple[np.ndarray, Renderer, float]:
+    renderer = Renderer(prepared, _backend(prepared, name, backend))
     t0 = time.perf_counter()
     renderer.run(passes, time_budget=time_budget)
     seconds = time.perf_counter() - t0
@@ -98,8 +110,8 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
                 time_budget: float | None, passes: int | None,
                 reference: np.ndarray | None, out_dir: Path,
                 reference_passes: int | None = None, exposure: float | None = None,
-                jitter: bool | None = None) -> str:
-    """Render `scene` with each of `estimators` on the CPU and compare them.
+                jitter: bool | None = None, backend: str = "cpu") -> str:
+    """Render `scene` with each of `estimators` and compare them.
 
     Parameters
     ----------
@@ -122,6 +134,8 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
         time the pixel-edge and light-source noise that adds (the same for every estimator
         at the same pass count) can dominate the relative RMSE; `False` compares the
         estimators alone (then render or pass a reference without jitter too).
+    backend : "cpu" (every estimator, float64) or "gpu" (bb1d and bp2d only; the rendered
+        reference then comes from the GPU's bb1d as well).
 
     Returns the results as a Markdown table.
     """
@@ -134,6 +148,16 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
         raise BeamvizInputError(f"--time-budget {time_budget}: must be ≥ 0 seconds")
     if passes is not None and passes < 1:
         raise BeamvizInputError(f"--passes {passes}: must be ≥ 1")
+    if backend not in ("cpu", "gpu"):
+        raise BeamvizInputError(f"--backend {backend}: expected cpu or gpu")
+    if backend == "gpu":
+        from beamviz.render_gpu import GPU_ESTIMATORS
+
+        cpu_only = [e for e in estimators if e not in GPU_ESTIMATORS]
+        if cpu_only:
+            raise BeamvizInputError(
+                f"--estimators: {', '.join(cpu_only)} run on the CPU only; the GPU backend "
+                f"draws {', '.join(GPU_ESTIMATORS)} (use --backend cpu)")
     prepared = _prepare(scene)
     if jitter is not None and jitter != prepared.settings.jitter:
         scene_j = replace(prepared.scene, render=replace(prepared.settings, jitter=jitter))
@@ -141,7 +165,7 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
     grid = getattr(prepared.media, "heterogeneous", None)
     if grid is not None and np.any(grid) and set(estimators) - {REFERENCE_ESTIMATOR}:
         raise BeamvizInputError("compare: this scene has grid media, which only bb1d "
-                                "supports on the CPU")
+                                "supports")
     cam = prepared.camera
     shape = (cam.height, cam.width, 3)
     if reference is not None:
@@ -157,15 +181,16 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
     images: dict[str, np.ndarray] = {}
     rows: list[CompareRow] = []
     for name in estimators:
-        image, renderer, seconds = _render(prepared, name, passes, time_budget)
+        image, renderer, seconds = _render(prepared, name, passes, time_budget, backend)
         images[name] = image
         c = renderer.counters.values
         rows.append(CompareRow(
             name, renderer.backend.blur_dimension, renderer.average.passes, seconds,
-            float(c.get("Time/cpu s", 0.0)), int(c.get("Shooter/light paths", 0)),
+            float(c.get(f"Time/{renderer.backend.name} s", 0.0)),
+            int(c.get("Shooter/light paths", 0)),
             int(c.get("Shooter/beams", 0)) if not renderer.backend.needs_points else 0,
             int(c.get("Shooter/volume photons", 0)), renderer.last_radius, math.nan,
-            math.nan))
+            math.nan, backend))
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -177,12 +202,12 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
         else:
             ref_passes, ref_budget = REFERENCE_FACTOR * passes, None
         reference, ref_run, ref_seconds = _render(prepared, REFERENCE_ESTIMATOR, ref_passes,
-                                                  ref_budget)
+                                                  ref_budget, backend)
         ref_passes = ref_run.average.passes
         write_exr(out_dir / "reference.exr", reference,
                   {"estimator": REFERENCE_ESTIMATOR, "passes": ref_passes,
-                   "seconds": f"{ref_seconds:.2f}"})
-        ref_label = f"reference: {REFERENCE_ESTIMATOR}, {ref_passes} passes"
+                   "seconds": f"{ref_seconds:.2f}", "backend": backend})
+        ref_label = f"reference: {REFERENCE_ESTIMATOR} ({backend}), {ref_passes} passes"
     else:
         ref_label = "reference (given)"
     rows = [_with_errors(r, images[r.estimator], reference) for r in rows]
@@ -197,8 +222,8 @@ def _with_errors(row: CompareRow, image: np.ndarray, reference: np.ndarray) -> C
     return CompareRow(**{**row.__dict__, "rel_rmse": rel_rmse, "rel_mse": rel_mse})
 
 
-_COLUMNS = ("estimator", "dimension", "passes", "seconds", "estimate_seconds", "light_paths",
-            "beams", "points", "final_radius", "rel_rmse", "rel_mse")
+_COLUMNS = ("estimator", "backend", "dimension", "passes", "seconds", "estimate_seconds",
+            "light_paths", "beams", "points", "final_radius", "rel_rmse", "rel_mse")
 
 
 def _write_csv(path: Path, rows: list[CompareRow]) -> None:

@@ -11,13 +11,17 @@ normalisation shared by both estimators would still fail.
 
 from __future__ import annotations
 
+import csv
 import math
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.output.exr import read_exr
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
@@ -239,3 +243,33 @@ def test_unsupported_estimators_and_grid_media_are_refused():
     grid = prepare(load_scene(data_folder("scenes") / "smoke_shaft.toml"))
     with pytest.raises(ValueError, match="homogeneous media only"):
         GpuBackend(grid, estimator="bp2d")
+
+
+def test_cli_renders_and_compares_points_on_the_gpu(gl_ctx, tmp_path):
+    """`beamviz render --estimator bp2d` and `beamviz compare --backend gpu` end to end (in a
+    subprocess, which makes its own context)."""
+    scene = data_folder("scenes") / "spotlight_fog.toml"
+    small = ["--width", "16", "--height", "12", "--passes", "2"]
+
+    def cli(*args):
+        proc = subprocess.run([sys.executable, "-m", "beamviz.cli", *map(str, args)],
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        return proc
+
+    output = tmp_path / "points.exr"
+    cli("render", scene, "-o", output, *small, "--beams-per-pass", "500", "--estimator",
+        "bp2d", "--quiet")
+    image, meta = read_exr(output)
+    assert meta["estimator"] == "bp2d" and meta["backend"] == "gpu"
+    assert image.shape == (12, 16, 3) and image.max() > 0
+    cli("compare", scene, "--estimators", "bb1d,bp2d", "--backend", "gpu", "--no-jitter",
+        *small, "--out", tmp_path / "cmp")
+    with open(tmp_path / "cmp" / "compare.csv", newline="") as f:
+        rows = {r["estimator"]: r for r in csv.DictReader(f)}
+    assert {r["backend"] for r in rows.values()} == {"gpu"}
+    assert int(rows["bp2d"]["dimension"]) == 2 and int(rows["bp2d"]["points"]) > 0
+    assert int(rows["bp2d"]["beams"]) == 0 and int(rows["bb1d"]["beams"]) > 0
+    assert all(0 < float(r["rel_rmse"]) < math.inf for r in rows.values())
+    assert all(float(r["estimate_seconds"]) > 0 for r in rows.values())
+    assert read_exr(tmp_path / "cmp" / "reference.exr")[1]["backend"] == "gpu"

@@ -202,3 +202,45 @@ def test_tiny_render_succeeds(work: Path) -> None:
     assert pixels.shape == (8, 8, 3)
     assert meta["passes"] == "1" and meta["beams_per_pass"] == "50"
     assert meta["complete"] == "yes"
+
+
+@pytest.mark.parametrize(("backend", "estimator", "phrase"), [
+    ("gpu", "pp3d", "--estimator pp3d: estimator 'pp3d' has no GPU implementation"),
+    ("gpu", "bb4d", "--estimator bb4d: unknown estimator 'bb4d'"),
+    ("cpu", "bb4d", "known: pp3d"),
+])
+def test_estimator_the_backend_cannot_run(work: Path, backend: str, estimator: str,
+                                          phrase: str) -> None:
+    proc = run_cli("render", SPOTLIGHT_FOG, "-o", work / "out" / "img.exr", *TINY,
+                   "--backend", backend, "--estimator", estimator, cwd=work)
+    assert_clean_error(proc, phrase)
+    assert_nothing_written(work / "out")
+
+
+@pytest.mark.parametrize("backend", ["gpu", "cpu"])
+def test_point_estimator_refuses_grid_media(work: Path, backend: str) -> None:
+    proc = run_cli("render", REPO / "scenes" / "smoke_shaft.toml", "-o",
+                   work / "out" / "img.exr", *TINY, "--backend", backend, "--estimator", "bp2d",
+                   cwd=work)
+    assert_clean_error(proc, "--estimator bp2d", "homogeneous media only")
+    assert_nothing_written(work / "out")
+
+
+def test_compare_on_the_gpu_refuses_cpu_only_estimators(work: Path) -> None:
+    proc = run_cli("compare", SPOTLIGHT_FOG, "--estimators", "bb1d,pp3d", "--backend", "gpu",
+                   "--passes", "1", "--width", "8", "--height", "8", "--out", work / "out",
+                   cwd=work)
+    assert_clean_error(proc, "pp3d run on the CPU only", "bb1d, bp2d")
+    assert_nothing_written(work / "out")
+
+
+def test_tiny_render_with_another_estimator_on_the_cpu(work: Path) -> None:
+    output = work / "out" / "img.exr"
+    proc = run_cli("render", SPOTLIGHT_FOG, "-o", output, *TINY, "--backend", "cpu",
+                   "--estimator", "bp2d", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+
+    from beamviz.output.exr import read_exr
+
+    _, meta = read_exr(output)
+    assert meta["estimator"] == "bp2d" and meta["backend"] == "cpu"

@@ -41,7 +41,7 @@ def test_equal_photon_count_writes_table_csv_and_png(tiny, tmp_path):
     rows = _read_csv(tmp_path / "out" / "compare.csv")
     assert [r["estimator"] for r in rows] == NAMES
     for r in rows:
-        assert int(r["passes"]) == 2
+        assert int(r["passes"]) == 2 and r["backend"] == "cpu"
         assert int(r["light_paths"]) == 600  # the same light paths for every estimator
         assert 0 < float(r["rel_rmse"]) < math.inf and 0 < float(r["rel_mse"]) < math.inf
         uses_points = r["estimator"] == "bp2d"
@@ -92,6 +92,13 @@ def test_bad_inputs_are_reported(tiny, tmp_path):
     with pytest.raises(BeamvizInputError, match="--passes"):
         run_compare(tiny, ["bb1d"], time_budget=None, passes=0, reference=None,
                     out_dir=tmp_path)
+    with pytest.raises(BeamvizInputError, match=r"pp3d, bb3d run on the CPU only.*bb1d, bp2d"):
+        run_compare(tiny, ["bb1d", "pp3d", "bp2d", "bb3d"], time_budget=None, passes=1,
+                    reference=None, out_dir=tmp_path, backend="gpu")
+    with pytest.raises(BeamvizInputError, match="--backend metal"):
+        run_compare(tiny, ["bb1d"], time_budget=None, passes=1, reference=None,
+                    out_dir=tmp_path, backend="metal")
+    assert not any(tmp_path.iterdir())  # refused before anything is rendered
 
 
 def test_grid_media_are_refused_with_a_reason(tmp_path):
