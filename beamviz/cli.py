@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=_nonneg_int)
     render.add_argument("--max-bounces", type=_nonneg_int)
     render.add_argument("--kernel", choices=m.KERNELS)
+    render.add_argument("--no-jitter", action="store_true",
+                        help="no per-pass pixel jitter (no anti-aliasing; e.g. a reference "
+                             "for compare --no-jitter)")
     render.add_argument("--backend", choices=("gpu", "cpu"), default="gpu",
                         help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
     render.add_argument("--estimator", default="bb1d", metavar="NAME",
@@ -195,6 +198,8 @@ def _apply_overrides(scene: m.Scene, args: argparse.Namespace) -> m.Scene:
         value = getattr(args, key)
         if value is not None:
             settings = replace(settings, **{key: value})
+    if args.no_jitter:
+        settings = replace(settings, jitter=False)
     return replace(scene, film=film, render=settings)
 
 

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -244,3 +245,29 @@ def test_tiny_render_with_another_estimator_on_the_cpu(work: Path) -> None:
 
     _, meta = read_exr(output)
     assert meta["estimator"] == "bp2d" and meta["backend"] == "cpu"
+
+
+def test_render_without_jitter_is_the_unjittered_render(work: Path) -> None:
+    from dataclasses import replace
+
+    from beamviz.output.exr import read_exr
+    from beamviz.render import Renderer
+    from beamviz.render_cpu import CpuBackend
+    from beamviz.scene.load import load_scene
+    from beamviz.scene.prepare import prepare
+
+    output = work / "out" / "img.exr"
+    proc = run_cli("render", SPOTLIGHT_FOG, "-o", output, *TINY, "--backend", "cpu",
+                   "--no-jitter", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    scene = load_scene(SPOTLIGHT_FOG)
+    scene = replace(scene, film=replace(scene.film, width=8, height=8),
+                    render=replace(scene.render, beams_per_pass=50))
+    images = {}
+    for jitter in (False, True):
+        prepared = prepare(replace(scene, render=replace(scene.render, jitter=jitter)))
+        renderer = Renderer(prepared, CpuBackend(prepared))
+        renderer.run(1)
+        images[jitter] = renderer.image.astype(np.float32)
+    got = read_exr(output)[0]
+    assert np.array_equal(got, images[False]) and not np.array_equal(got, images[True])
