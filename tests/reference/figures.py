@@ -55,8 +55,9 @@ def medium_below_apex(scene_path: Path, rows: int) -> np.ndarray:
 
 
 def slope_figure(out: Path, passes: int = 256, seeds: tuple[int, ...] = (1, 2, 3)) -> None:
-    """Rel RMSE against passes on the analytic scene for α = 0.5, 0.8, 1 (GPU backend): the
-    root of the MSE averaged over `seeds` (one run's error curve wanders by ±0.1 in slope)."""
+    """Rel RMSE against passes on the analytic scene for α = 0.8, 0.5, 1 at the scene's radius
+    and α = 1 at a wide one (GPU backend): the root of the MSE averaged over `seeds` (one
+    run's error curve wanders by ±0.1 in slope)."""
     from beamviz.render import Renderer
     from beamviz.render_gpu import GpuBackend
     from tests.analytic import single_scattering_reference, single_scattering_scene
@@ -64,11 +65,12 @@ def slope_figure(out: Path, passes: int = 256, seeds: tuple[int, ...] = (1, 2, 3
     base = single_scattering_scene(0.0)
     ref, series = None, []
     n = np.arange(1, passes + 1)
-    for alpha in (0.8, 0.5, 1.0):
+    for alpha, radius in ((0.8, None), (0.5, None), (1.0, None), (1.0, 0.3)):
         mse = np.zeros(passes)
+        radius = base.render.radius if radius is None else radius
         for seed in seeds:
             scene = replace(base, render=replace(base.render, alpha=alpha, seed=seed,
-                                                 beams_per_pass=5000))
+                                                 radius=radius, beams_per_pass=5000))
             prepared = prepare(scene)
             if ref is None:
                 ref = single_scattering_reference(prepared, 0.0)
@@ -80,10 +82,10 @@ def slope_figure(out: Path, passes: int = 256, seeds: tuple[int, ...] = (1, 2, 3
             mse += np.array(errors) / len(seeds)
         rmse = np.sqrt(mse)
         slope = metrics.octave_slope(n, rmse, 16, passes)
-        print(f"analytic scene, alpha {alpha}: rel RMSE {rmse[15]:.4f} at 16 passes, "
-              f"{rmse[-1]:.4f} at {passes}; slope over 16..{passes}: {slope:.3f} "
+        print(f"analytic scene, alpha {alpha}, r1 {radius:g} m: rel RMSE {rmse[15]:.4f} at 16 "
+              f"passes, {rmse[-1]:.4f} at {passes}; slope over 16..{passes}: {slope:.3f} "
               f"(mean MSE of {len(seeds)} seeds)")
-        series.append((f"α = {alpha} (slope {slope:.2f})", n, rmse))
+        series.append((f"α = {alpha}, r₁ = {radius:g} m (slope {slope:.2f})", n, rmse))
     plots.plot_error_vs_passes(series, out / "analytic_slope.png",
                                title="Beam×Beam 1D vs the analytic single scattering",
                                theory_slope=-0.4)
