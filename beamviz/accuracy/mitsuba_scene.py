@@ -45,11 +45,11 @@ The mapping, and why each piece is exact:
   diffuse, mirror or dielectric surfaces (specular surfaces only block light and appear black
   through both cameras; Mitsuba's NEE is blocked by them as beamviz's shadow rays are).
 
-Known mismatches with `max_bounces ≥ 1`, which `convert` reports in `MitsubaSpec.notes`
-(diffuse surfaces) or refuses (specular surfaces):
+With `max_bounces ≥ 1` both renderers hold indirect light on diffuse surfaces (beamviz's
+from surface photons, with light paths of the same length: a photon stored after k ≤
+max_bounces scattering events and seen by the camera on a diffuse surface is k + 1
+interactions). One known mismatch remains, which `convert` refuses:
 
-- beamviz lights surfaces seen by the camera with direct light only; Mitsuba adds indirect
-  light on them. Compare over the medium-only pixels (`roi="medium"`) or use black surfaces.
 - A path tracer cannot find light from a point or spot light reflected or refracted by a mirror
   or dielectric (no connection through a delta BSDF to a delta light), which beamviz's light
   paths carry into the medium; and Mitsuba shows reflections that beamviz's camera does not.
@@ -70,7 +70,7 @@ from beamviz.errors import SceneError
 from beamviz.raycast import MISS
 from beamviz.scene import geometry
 from beamviz.scene import model as m
-from beamviz.scene.prepare import DIFFUSE, VACUUM, PreparedScene
+from beamviz.scene.prepare import VACUUM, PreparedScene
 
 CONVERTER_VERSION = 1  # bump when the mapping changes, so cached references are re-rendered
 ISOTROPIC_G = 1e-3  # |g| below this is written as Mitsuba's `isotropic` (beamviz does the same)
@@ -327,7 +327,6 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
 
     meshes: list[np.ndarray] = []
     surfaces = prepared.surfaces
-    visible = _visible_surfaces(prepared)
     for i, shape in enumerate(scene.shapes):
         mat = shape.material
         if max_bounces >= 1 and isinstance(mat, m.Mirror | m.Dielectric):
@@ -338,11 +337,6 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
                 raise UnsupportedFeatureError(source, f"shape[{i}]", problem + "; use "
                                          "max_bounces = 0 or a diffuse material")
             notes.append(f"shape[{i}]: {problem}")
-        if (max_bounces >= 1 and surfaces.kind[i] == DIFFUSE and i in visible
-                and np.any(surfaces.albedo[i] > 0)):
-            notes.append(f"shape[{i}]: seen by the camera with albedo > 0 and max_bounces ≥ 1: "
-                         "Mitsuba adds indirect light on it, beamviz has direct light only "
-                         "(compare with roi='medium')")
         entry = _geometry(shape, i, prepared, meshes)
         entry["bsdf"] = _bsdf(mat)
         outside, inside = int(surfaces.front_medium[i]), int(surfaces.back_medium[i])
@@ -358,18 +352,6 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
                                      "to_world": _matrix(_box_matrix(medium.box.min,
                                                                      medium.box.max))}
     return MitsubaSpec(out, tuple(meshes), max_depth, tuple(notes), tuple(volumes))
-
-
-def _visible_surfaces(prepared: PreparedScene) -> set[int]:
-    """Surface indices the camera's pixel-centre rays end on."""
-    from beamviz.tracing import walk
-
-    cam = prepared.camera
-    dirs = cam.pixel_directions()
-    origins = np.broadcast_to(cam.position, dirs.shape)
-    w = walk(prepared, origins, dirs, np.full(len(dirs), prepared.camera_medium))
-    hit = w.end_triangle[w.end_triangle != MISS]
-    return {int(s) for s in np.unique(prepared.triangle_surface[hit])}
 
 
 def surface_pixels(prepared: PreparedScene) -> np.ndarray:

@@ -74,9 +74,8 @@ def test_refuses_specular_surfaces_with_multiple_bounces_unless_allowed():
                                                  r"max_bounces = 2"):
         convert(prepared)
     spec = convert(prepared, allow_mismatch=True)
-    assert any(n.startswith("shape[1]: a mirror") for n in spec.notes)
-    # The floor is seen with albedo > 0: indirect surface light is a known difference.
-    assert any(n.startswith("shape[0]: seen by the camera") for n in spec.notes)
+    # Only the mirror: indirect light on the diffuse floor is in both renderers.
+    assert [n[:18] for n in spec.notes] == ["shape[1]: a mirror"]
     # With single scattering the same scene is exact.
     assert convert(prepare(scenes.build(scenes.SPOT_INTO_FOG, **{
         "shape.1.material": {"type": "mirror"}}))).notes == ()

@@ -83,6 +83,20 @@ def test_multiple_scattering(mi, make_backend):
     assert a.block_rel_rmse < 0.025, a.describe()
 
 
+def test_indirect_light_on_surfaces(mi, make_backend):
+    """The spot into fog with max_bounces = 3: the floor and the block get light scattered by
+    the fog and bounced off each other, which beamviz carries in surface photons (2D kernel,
+    r² rule) and Mitsuba by path tracing; every pixel is compared, surfaces included.
+    Measured (GPU, 64 passes): mean −0.1 … −0.3 % (|z| < 0.8) with seed 4; seeds 5 and 6
+    give −0.2 % and −0.55 %, and seed 3 (the fog box's) −0.8 … −1.3 % as without indirect
+    light (its pass noise, see above); block rel RMSE 1.1 … 1.5 % (2.0 % with seed 3)."""
+    scene = scenes.build(scenes.SPOT_INTO_FOG, **{"render.max_bounces": 3, "render.seed": 4})
+    a, *_ = _agreement(mi, make_backend, scene)
+    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
+    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    assert a.block_rel_rmse < 0.025, a.describe()
+
+
 def test_spot_into_grid_smoke(mi, make_backend):
     """A grid medium (Mitsuba `heterogeneous` with the same density grid): delta tracking,
     the density at the blur point, transmittance through the grid on both legs (deep shadow
