@@ -129,9 +129,9 @@ def equal_time_figure(out: Path, scene_path: Path, ref_path: Path,
     plots.plot_images(images, titles, out / "equal_time.png")
 
 
-def surface_mismatch(scene_path: Path, ref, image_path: Path) -> None:
-    """What beamviz's direct-only surfaces miss: mean radiance over each visible shape's
-    pixels, beamviz / Mitsuba (Mitsuba adds indirect light on surfaces)."""
+def surface_agreement(scene_path: Path, ref, image_path: Path) -> None:
+    """Mean radiance over each visible shape's pixels and over the medium pixels, beamviz /
+    Mitsuba (surfaces get direct light and, from surface photons, indirect light)."""
     prepared = prepare(load_scene(scene_path))
     image = load_reference(image_path).image
     cam = prepared.camera
@@ -147,7 +147,7 @@ def surface_mismatch(scene_path: Path, ref, image_path: Path) -> None:
         if mask.sum() == 0:
             continue
         ratio = metrics.mean_radiance(image, mask) / metrics.mean_radiance(ref.image, mask)
-        print(f"surface mismatch {label} ({mask.sum()} px): beamviz/Mitsuba mean "
+        print(f"surface {label} ({mask.sum()} px): beamviz/Mitsuba mean "
               f"{np.array2string(ratio, precision=3)}")
     medium = shape_of < 0
     ratio = metrics.mean_radiance(image, medium) / metrics.mean_radiance(ref.image, medium)
@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> None:
             print(text)
             (args.out / f"spotlight_fog_{key}.png").write_bytes(
                 (args.work / key / f"converge_{key}.png").read_bytes())
-        surface_mismatch(scene, ref, args.work / "alpha" / "final_alpha_0.8.exr")
+        surface_agreement(scene, ref, args.work / "alpha" / "final_alpha_0.8.exr")
 
     if "equal-time" not in args.skip:
         equal_time_figure(args.out, scene, ref_path, (5.0, args.budget))
