@@ -175,7 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     converge.add_argument("--time-budget", type=_positive_float, required=True,
                           metavar="SECONDS", help="seconds per setting")
     converge.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
-                          help="alpha=..., beams_per_pass=..., estimator=... (repeatable)")
+                          help="alpha, beams_per_pass, radius, kernel, estimator, dsm_resolution, "
+                               "dsm_slices, surface_radius, surface_alpha (repeatable)")
     converge.add_argument("--backend", choices=("gpu", "cpu"), default="gpu")
     converge.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
                           help="also the error over this region (pixels, top-left origin, "

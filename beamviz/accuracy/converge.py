@@ -48,6 +48,10 @@ _RENDER_KEYS: dict[str, tuple[type, Any]] = {
     "beams_per_pass": (int, lambda v: v >= 1),
     "radius": (float, lambda v: v > 0.0 and math.isfinite(v)),
     "kernel": (str, lambda v: v in m.KERNELS),
+    "dsm_resolution": (int, lambda v: v >= 1),
+    "dsm_slices": (int, lambda v: v >= 1),
+    "surface_radius": (float, lambda v: v > 0.0 and math.isfinite(v)),
+    "surface_alpha": (float, lambda v: 0.0 < v <= 1.0),
 }
 VARY_KEYS = (*_RENDER_KEYS, "estimator")
 

@@ -137,5 +137,9 @@ def test_parse_vary_checks_keys_and_values():
         parse_vary({"max_bounces": [1]})
     with pytest.raises(BeamvizInputError, match="out of range"):
         parse_vary({"alpha": [1.5]})
+    assert parse_vary({"dsm_resolution": ["16", "64"], "surface_alpha": ["0.75"]}) == {
+        "dsm_resolution": [16, 64], "surface_alpha": [0.75]}
+    with pytest.raises(BeamvizInputError, match="out of range"):
+        parse_vary({"dsm_slices": [0]})
     with pytest.raises(BeamvizInputError, match="unknown estimator"):
         parse_vary({"estimator": ["nope"]})
