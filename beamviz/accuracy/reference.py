@@ -20,7 +20,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -182,7 +182,9 @@ def cached_reference(prepared: PreparedScene, *, spp: int, seed: int = 0,
     if path.is_file() and half_paths(path)[0].is_file() and half_paths(path)[1].is_file():
         ref = load_reference(path)
         if ref.fingerprint == key:
-            return ref
+            # The image depends only on the Mitsuba scene (the key); the notes are what
+            # beamviz knows about the conversion today.
+            return replace(ref, notes=spec.notes)
     ref = render_spec(spec, spp=spp, seed=seed, variant=variant, progress=progress)
     ref = Reference(ref.image, ref.half_a, ref.half_b, ref.spp, ref.seconds, key, ref.variant,
                     ref.notes)

@@ -6,7 +6,9 @@
 It renders (or takes from the reference cache) Mitsuba references, runs `run_converge` on the
 bundled spotlight_fog scene at 128×128 (a copy of the scene file with only [film] changed,
 so the reference stays affordable on a laptop), renders the same scene with Mitsuba for the
-same wall time as beamviz, measures the slope on the analytic scene, and prints every table.
+same wall time as beamviz, measures the slope on the analytic scene, runs the grid-medium
+scene smoke_shaft at 64×64 with deep shadow maps of several resolutions, and prints every
+table.
 PNGs go to --out; CSVs, summaries and EXRs to --work. Not collected by pytest.
 """
 
@@ -31,15 +33,16 @@ from beamviz.scene.prepare import prepare
 BLOCK = 4  # errors of 4×4 block means: the reference's fireflies average out (docs/accuracy.md)
 
 
-def scene_copy(work: Path, width: int, height: int, **render: object) -> Path:
-    """The bundled spotlight_fog.toml with its film (and optionally [render] keys) changed."""
-    text = (data_folder("scenes") / "spotlight_fog.toml").read_text()
+def scene_copy(work: Path, width: int, height: int, name: str = "spotlight_fog",
+               **render: object) -> Path:
+    """A bundled scene file with its film (and optionally [render] keys) changed."""
+    text = (data_folder("scenes") / f"{name}.toml").read_text()
     text = re.sub(r"(?m)^width = \d+", f"width = {width}", text)
     text = re.sub(r"(?m)^height = \d+", f"height = {height}", text)
     for key, value in render.items():
         text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
     suffix = "".join(f"_{k}{v}" for k, v in render.items())
-    path = work / f"spotlight_fog_{width}x{height}{suffix}.toml"
+    path = work / f"{name}_{width}x{height}{suffix}.toml"
     path.write_text(text)
     return path
 
@@ -161,9 +164,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/beamviz-accuracy"))
     parser.add_argument("--budget", type=float, default=30.0, help="seconds per setting")
     parser.add_argument("--reference-spp", type=int, default=65536)
+    parser.add_argument("--smoke-spp", type=int, default=16384,
+                        help="samples per pixel of the smoke_shaft reference (64×64)")
     parser.add_argument("--repeats", type=int, default=3, help="runs (seeds) per setting")
     parser.add_argument("--skip", nargs="*", default=(),
-                        choices=("slope", "settings", "equal-time", "estimators"))
+                        choices=("slope", "settings", "equal-time", "estimators", "smoke"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
@@ -210,6 +215,28 @@ def main(argv: list[str] | None = None) -> None:
         print(text)
         (args.out / "spotlight_fog_estimators.png").write_bytes(
             (args.work / "estimator" / "converge_estimator.png").read_bytes())
+
+    if "smoke" not in args.skip:
+        smoke_figure(args)
+
+
+def smoke_figure(args: argparse.Namespace) -> None:
+    """The grid-medium scene: error vs time for deep shadow map resolutions (GPU)."""
+    from beamviz.accuracy.reference import save_reference
+
+    scene = scene_copy(args.work, 64, 64, "smoke_shaft")
+    ref = cached_reference(prepare(load_scene(scene)), spp=args.smoke_spp)
+    ref_path = args.work / "smoke_shaft_64_reference.exr"
+    save_reference(ref, ref_path)
+    print(f"smoke reference: {ref.spp} spp in {ref.seconds:.0f} s, noise "
+          f"{ref.noise_rel_rmse():.4f}")
+    text = run_converge(scene, reference=ref_path, time_budget=args.budget,
+                        vary={"dsm_resolution": [8, 16, 32, 64]}, roi=None,
+                        out_dir=args.work / "dsm", backend="gpu", block=BLOCK,
+                        repeats=max(1, args.repeats - 1))
+    print(text)
+    (args.out / "smoke_shaft_dsm_resolution.png").write_bytes(
+        (args.work / "dsm" / "converge_dsm_resolution.png").read_bytes())
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from beamviz.accuracy import reference as reference_module
 from beamviz.accuracy.converge import parse_vary, run_converge
 from beamviz.accuracy.mitsuba_scene import UnsupportedFeatureError
-from beamviz.accuracy.reference import half_paths, load_reference, make_reference
+from beamviz.accuracy.reference import half_paths, load_reference, make_reference, save_reference
 from beamviz.errors import BeamvizInputError
 
 SCENE = """
@@ -92,6 +93,13 @@ def test_make_reference_writes_halves_and_uses_the_cache(mi, scene_file, tmp_pat
     again = load_reference(make_reference(scene_file, spp=128, out=tmp_path / "again.exr",
                                           cache_dir=cache))
     np.testing.assert_array_equal(again.image, ref.image)
+
+    # Notes written by an older converter are replaced by today's (the image still holds).
+    (cached,) = [p for p in cache.glob("*.exr") if ".half-" not in p.name]
+    save_reference(replace(load_reference(cached), notes=("an outdated note",)), cached)
+    fresh = load_reference(make_reference(scene_file, spp=128, out=tmp_path / "fresh.exr",
+                                          cache_dir=cache))
+    assert fresh.notes == () and fresh.fingerprint == ref.fingerprint
 
 
 def test_make_reference_refuses_unmappable_scenes_in_one_line(mi, scene_file, tmp_path):
