@@ -1,4 +1,5 @@
-"""A per-instance vertex buffer reused from pass to pass (the splat passes' photon data).
+"""A per-instance vertex buffer reused from pass to pass (the splat passes' photon data), and
+the draw the three splat passes share (beams, photon points, surface photons).
 
 Each pass uploads a different number of records (beams or photon points). Allocating a
 buffer and a vertex array per pass would cost a driver round trip and fragment GPU memory,
@@ -12,6 +13,10 @@ from collections.abc import Callable
 
 import moderngl
 import numpy as np
+
+from beamviz.camera import PinholeCamera
+from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
+from beamviz.gpu.targets import PassTarget, mat4_bytes
 
 INITIAL_CAPACITY = 4096  # records; the buffer doubles when a pass needs more
 
@@ -51,10 +56,33 @@ class InstanceBuffer:
         if self.count:
             self.buffer.write(instances.tobytes())
 
-    def render(self, mode: int, vertices: int) -> None:
-        """Draw `vertices` vertices per uploaded record (nothing when there are none)."""
-        if self.count and self.vao is not None:
-            self.vao.render(mode, vertices=vertices, instances=self.count)
+    def splat(self, target: PassTarget, camera: PinholeCamera, jitter: tuple[float, float],
+              near: float, far: float, *, radius: float, layers: int,
+              uniforms: dict[str, object]) -> None:
+        """Draw each record as one camera-facing quad (a 4-vertex strip) additively into
+        `target`, no depth test (occlusion is the fragment's distance test). Sets what every
+        splat program reads (pixel rays, the eye-relative clip transform, the radius, the
+        pixel angle, the camera's optical-depth layers) and then `uniforms`; a uniform a
+        program variant does not read is skipped (the driver drops it)."""
+        if not self.count or self.vao is None:
+            return
+        program = self.program
+        program["u_camera_to_clip"].write(mat4_bytes(
+            camera.world_to_clip_camera_relative(near, far, jitter)))
+        values = {**pixel_ray_uniforms(camera, jitter), "u_radius": radius,
+                  "u_pixel_angle": 2.0 * camera.tan_half_fov / camera.height,
+                  "u_layers": layers, **uniforms}
+        for name, value in values.items():
+            uniform = program.get(name, None)
+            if uniform is not None:
+                uniform.value = value
+        target.fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
+        self.ctx.blend_equation = moderngl.FUNC_ADD
+        self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)
+        self.ctx.disable(moderngl.BLEND)
 
     def _release_buffers(self) -> None:
         if self.vao is not None:

@@ -12,11 +12,10 @@ import moderngl
 import numpy as np
 
 from beamviz.camera import PinholeCamera
-from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.instances import InstanceBuffer
 from beamviz.gpu.layouts import POINT_INSTANCE_DTYPE, point_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
-from beamviz.gpu.targets import CameraTextures, PassTarget, mat4_bytes
+from beamviz.gpu.targets import CameraTextures, PassTarget
 
 SURFACE_UNIT, DEPTH_UNIT, SCATTER_UNIT = 0, 1, 2
 
@@ -50,33 +49,14 @@ class PointSplatPass:
         """Splat the uploaded photons into `target`, occluded by `surface_distance` (R32F,
         distance along each pixel ray to the first visible surface). `camera_textures` must
         hold this pass's optical-depth and scattering layers (`upload(..., scatters)`)."""
-        if self.count == 0:
-            return
-        values = {
-            **pixel_ray_uniforms(camera, jitter),
-            "u_radius": radius,
-            "u_pixel_angle": 2.0 * camera.tan_half_fov / camera.height,
-            "u_layers": camera_textures.layers,
-            "u_surface_distance": SURFACE_UNIT,
-            "u_camera_depth": DEPTH_UNIT,
-            "u_camera_scatters": SCATTER_UNIT,
-        }
-        self.program["u_camera_to_clip"].write(mat4_bytes(
-            camera.world_to_clip_camera_relative(near, far, jitter)))
-        for name, value in values.items():
-            uniform = self.program.get(name, None)  # absent when the variant does not use it
-            if uniform is not None:
-                uniform.value = value
         surface_distance.use(SURFACE_UNIT)
         camera_textures.bind_depth(DEPTH_UNIT)
         camera_textures.bind_scatters(SCATTER_UNIT)
-        target.fbo.use()
-        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
-        self.ctx.blend_equation = moderngl.FUNC_ADD
-        self.instances.render(moderngl.TRIANGLE_STRIP, vertices=4)
-        self.ctx.disable(moderngl.BLEND)
+        self.instances.splat(target, camera, jitter, near, far, radius=radius,
+                             layers=camera_textures.layers,
+                             uniforms={"u_surface_distance": SURFACE_UNIT,
+                                       "u_camera_depth": DEPTH_UNIT,
+                                       "u_camera_scatters": SCATTER_UNIT})
 
     def release(self) -> None:
         self.instances.release()
