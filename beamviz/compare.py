@@ -188,7 +188,7 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
             name, renderer.backend.blur_dimension, renderer.average.passes, seconds,
             float(c.get(f"Time/{renderer.backend.name} s", 0.0)),
             int(c.get("Shooter/light paths", 0)),
-            int(c.get("Shooter/beams", 0)) if not renderer.backend.needs_points else 0,
+            int(c.get("Shooter/beams", 0)),
             int(c.get("Shooter/volume photons", 0)), renderer.last_radius, math.nan,
             math.nan, backend))
 

@@ -69,8 +69,10 @@ def shoot_for_pass(prepared: PreparedScene, pass_index: int, *, needs_points: bo
     if shoot is None:
         shoot = plan.photon_beams.on or plan.surface_photons.on
     if shoot:
+        # Every point-data estimator reads points only: no beams are stored for it.
         return shoot_pass(prepared, pass_index, store_points=needs_points,
-                          store_surface_photons=plan.surface_photons.on)
+                          store_surface_photons=plan.surface_photons.on,
+                          store_beams=not needs_points)
     return ShotPass(BeamBatch.empty(), EnergyLedger(), 0, PointBatch.concatenate([]))
 
 

@@ -94,14 +94,16 @@ class _Paths:
 
 
 def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None, *,
-               store_points: bool = False, store_surface_photons: bool = False) -> ShotPass:
+               store_points: bool = False, store_surface_photons: bool = False,
+               store_beams: bool = True) -> ShotPass:
     """Trace `n_paths` light paths (default: the scene's beams_per_pass) for pass `pass_index`.
 
     The random stream depends only on (seed, pass_index), so the same pass always gives the
     same beams (and the same points and surface photons: storing them draws no random
     numbers). `store_points` also keeps a volume photon at every medium collision;
     `store_surface_photons` a surface photon at every diffuse hit after a scattering event
-    (see the module docstring).
+    (see the module docstring); `store_beams = False` skips the beams (for estimators that
+    read photon points only).
     """
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
@@ -142,7 +144,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         # Long beams run to the surface (the estimator applies Tr_b); in grid media the beam
         # is short, ending at the delta-tracked collision, so Tr_b / pdf = 1.
         length = np.where(grid, np.minimum(d, t), t)
-        store = in_medium & scatters[med] & ~leaked
+        store = in_medium & scatters[med] & ~leaked & store_beams
         beams.append(BeamBatch.build(paths.pos[store], paths.dir[store], length[store],
                                      paths.power[store], med[store], paths.bounce[store],
                                      paths.path[store]))

@@ -36,3 +36,14 @@ def test_two_renders_give_bit_identical_exr(tmp_path):
     assert a.tobytes() == b.tobytes() and meta_a == meta_b
     assert a.shape == (16, 24, 3) and np.all(np.isfinite(a)) and a.max() > 0
     assert meta_a["seed"] == "1" and meta_a["passes"] == "2"
+
+
+def test_skipping_beams_leaves_the_points_and_the_ledger_unchanged():
+    """Point-data estimators shoot without storing beams; storing draws no random numbers, so
+    their photons are the ones a full shot makes."""
+    prepared = prepare(fog_box(**{"render.max_bounces": 4}))
+    full = shoot_pass(prepared, 3, 2000, store_points=True)
+    points_only = shoot_pass(prepared, 3, 2000, store_points=True, store_beams=False)
+    assert len(points_only.beams) == 0 and len(full.beams) > 0
+    assert points_only.points.data.tobytes() == full.points.data.tobytes()
+    assert np.array_equal(points_only.ledger.accounted(), full.ledger.accounted())
