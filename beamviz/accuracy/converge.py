@@ -162,17 +162,21 @@ def parse_vary(vary: dict[str, list] | None) -> dict[str, list]:
 
 
 def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d"):
-    """The renderer backend: the GPU rasterizer for bb1d unless `backend` is "cpu"; the CPU
-    reference for every other estimator (only it evaluates them)."""
+    """The renderer backend: the GPU rasterizer for the estimators it draws (bb1d, bp2d)
+    unless `backend` is "cpu"; the CPU reference for every other estimator."""
     from beamviz.render_cpu import CpuBackend
 
-    if estimator != "bb1d" or backend == "cpu":
-        return CpuBackend(prepared, estimator=estimator)
-    if backend != "gpu":
+    if backend not in ("gpu", "cpu"):
         raise BeamvizInputError(f"backend {backend!r}: expected 'gpu' or 'cpu'")
-    from beamviz.render_gpu import GpuBackend
+    if backend == "gpu":
+        from beamviz.render_gpu import GPU_ESTIMATORS, GpuBackend
 
-    return GpuBackend(prepared)
+        if estimator in GPU_ESTIMATORS:
+            try:
+                return GpuBackend(prepared, estimator=estimator)
+            except ValueError as err:  # e.g. bp2d with grid media
+                raise BeamvizInputError(f"--vary estimator={estimator}: {err}") from None
+    return CpuBackend(prepared, estimator=estimator)
 
 
 def blocked(reference: Reference, roi: metrics.Roi, block: int
@@ -369,8 +373,8 @@ def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_
         noise); None renders or reuses the cached Mitsuba reference at `reference_spp`.
     time_budget : seconds of rendering per setting.
     vary : {"alpha": [0.5, 0.8], "beams_per_pass": [...], "estimator": [...], ...}; each key is
-        varied on its own around the scene's settings. Estimators other than bb1d run on the
-        CPU backend.
+        varied on its own around the scene's settings. Estimators the GPU does not draw (all
+        but bb1d and bp2d) run on the CPU backend.
     roi : None, "x0,y0,x1,y1" / (x0, y0, x1, y1) pixels (top-left origin, end exclusive),
         "medium" (pixels that see no surface) or an (H, W) bool mask.
     block : measure errors of block × block means (1: pixels). With a noisy reference (a
