@@ -93,9 +93,9 @@ def walk(prepared: PreparedScene, origins: np.ndarray, directions: np.ndarray,
         travelled[go] += t[invisible]
         boundary[go, k + 1] = travelled[go]
         to_front = np.einsum("nc,nc->n", prepared.triangle_normal[tri_go], directions[go]) > 0
-        s = prepared.triangle_surface[tri_go]
-        current[go] = np.where(to_front, surfaces.front_medium[s], surfaces.back_medium[s])
         travelled[go] += eps
+        current[go] = prepared.medium_across(prepared.triangle_surface[tri_go], to_front,
+                                             origins[go] + directions[go] * travelled[go, None])
         active = go
     # Rays still crossing after max_crossings are cut where they are.
     end_t[active] = travelled[active]

@@ -97,7 +97,10 @@ class SurfaceTable:
     albedo : (S, 3) float64 (diffuse only).
     ior : (S,) float64, inside over outside (dielectric only).
     front_medium, back_medium : (S,) int, medium on the side the normal points to, and behind.
+        Where medium boxes touch, the medium past a box face is found per point
+        (`PreparedScene.medium_across`).
     labels : e.g. "shape[2]" or "medium[0].box", for messages and counters.
+    box_of : (S,) int, the medium whose box the surface is (VACUUM for shapes).
     """
 
     kind: np.ndarray
@@ -106,6 +109,7 @@ class SurfaceTable:
     front_medium: np.ndarray
     back_medium: np.ndarray
     labels: tuple[str, ...]
+    box_of: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,8 @@ class PreparedScene:
 
     def medium_at(self, points: np.ndarray) -> np.ndarray:
         """Medium id (N,) at each point (N, 3): the side of the first surface hit along a
-        fixed probe direction tells which medium encloses the point."""
+        fixed probe direction tells which medium encloses the point (through a medium box's
+        face, the box holding the point, so touching boxes are told apart)."""
         points = np.atleast_2d(np.asarray(points, float))
         dirs = np.broadcast_to(_PROBE_DIR, points.shape)
         _, tri = self.engine.intersect(points, dirs)
@@ -178,8 +183,36 @@ class PreparedScene:
         hit = tri != MISS
         surf = self.triangle_surface[tri[hit]]
         facing_back = self.triangle_normal[tri[hit]] @ _PROBE_DIR > 0
-        out[hit] = np.where(facing_back, self.surfaces.back_medium[surf],
-                            self.surfaces.front_medium[surf])
+        out[hit] = self.medium_across(surf, ~facing_back, points[hit])
+        return out
+
+    def medium_across(self, surface: np.ndarray, to_front: np.ndarray,
+                      points: np.ndarray) -> np.ndarray:
+        """Medium id (N,) on the far side of crossed `surface`s (N,), travelling `to_front`
+        (N,) (towards the side the normal points to), at `points` (N, 3) just past them.
+
+        A shape's sides hold one medium each. A medium box's face can separate different
+        media at different places (a box of smoke standing on a box of haze: the haze's
+        top has smoke above it in one part and air elsewhere), so past a box face the
+        medium is that of the box holding the point; outside every box it is the face's
+        own side medium."""
+        side = np.where(to_front, self.surfaces.front_medium[surface],
+                        self.surfaces.back_medium[surface])
+        box_face = self.surfaces.box_of[surface] != VACUUM
+        if box_face.any():
+            inner = self.box_medium_at(points[box_face])
+            side[box_face] = np.where(inner != VACUUM, inner, side[box_face])
+        return side
+
+    def box_medium_at(self, points: np.ndarray) -> np.ndarray:
+        """The medium whose box strictly holds each point (N, 3), or VACUUM (boxes may touch
+        but never overlap: the loader refuses that)."""
+        out = np.full(len(points), VACUUM, dtype=np.int64)
+        for i, md in enumerate(self.scene.media):
+            if md.box is not None:
+                inside = np.all((points > np.asarray(md.box.min, float))
+                                & (points < np.asarray(md.box.max, float)), axis=1)
+                out[inside] = i
         return out
 
 
@@ -275,12 +308,13 @@ def prepare(scene: m.Scene) -> PreparedScene:
         mat = shape.material
         albedo = mat.albedo if isinstance(mat, m.Diffuse) else (0.0, 0.0, 0.0)
         ior = mat.ior if isinstance(mat, m.Dielectric) else 1.0
-        surface_rows.append((_KIND[type(mat)], albedo, ior, outside, inside, f"shape[{i}]"))
+        surface_rows.append((_KIND[type(mat)], albedo, ior, outside, inside, f"shape[{i}]",
+                             VACUUM))
         tri_chunks.append(tris)
     for i, md in enumerate(scene.media):
         if md.box is not None:
             tri_chunks.append(geometry.box_triangles(md.box.min, md.box.max))
-            surface_rows.append((NULL, (0.0, 0.0, 0.0), 1.0, VACUUM, i, f"medium[{i}].box"))
+            surface_rows.append((NULL, (0.0, 0.0, 0.0), 1.0, VACUUM, i, f"medium[{i}].box", i))
 
     triangles = np.concatenate(tri_chunks) if tri_chunks else np.zeros((0, 3, 3))
     tri_surface = np.concatenate(
@@ -289,11 +323,12 @@ def prepare(scene: m.Scene) -> PreparedScene:
     keep = area > 0  # degenerate triangles cannot be hit and have no normal
     triangles, normals, tri_surface = triangles[keep], normals[keep], tri_surface[keep]
 
-    col = list(zip(*surface_rows, strict=True)) if surface_rows else [[]] * 6
+    col = list(zip(*surface_rows, strict=True)) if surface_rows else [[]] * 7
     surfaces = SurfaceTable(
         kind=np.array(col[0], int), albedo=np.array(col[1], float).reshape(-1, 3),
         ior=np.array(col[2], float), front_medium=np.array(col[3], int),
         back_medium=np.array(col[4], int), labels=tuple(col[5]),
+        box_of=np.array(col[6], int),
     )
     camera = PinholeCamera.from_scene(scene.camera, scene.film)
     lights = _light_table(scene)

@@ -260,11 +260,11 @@ def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarra
                                                        stab.ior[surf[glass]], u[idx[glass], 4])
 
     # Crossing puts the path in the medium on the far side of the surface.
-    to_front = np.einsum("nc,nc->n", normal, wi) > 0
-    far_medium = np.where(to_front, stab.front_medium[surf], stab.back_medium[surf])
-    paths.medium[idx[crossed]] = far_medium[crossed]
     side = np.where(crossed[:, None], -n_f, n_f)
     paths.pos[idx] = hit + side * eps
+    to_front = np.einsum("nc,nc->n", normal, wi) > 0
+    paths.medium[idx[crossed]] = prepared.medium_across(surf[crossed], to_front[crossed],
+                                                        paths.pos[idx[crossed]])
     paths.dir[idx] = new_dir
     event = np.zeros(len(mask), bool)
     event[idx] = ~null
