@@ -12,6 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
+class _Records:
+    """A batch's structured array `data`: its length, and a field's column by name."""
+
+    data: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, field: str) -> np.ndarray:
+        return self.data[field]
+
+
 BEAM_DTYPE = np.dtype([
     # Filled by the shooter:
     ("origin", np.float64, 3),     # start point, world space, m
@@ -25,18 +38,12 @@ BEAM_DTYPE = np.dtype([
 
 
 @dataclass(frozen=True)
-class BeamBatch:
+class BeamBatch(_Records):
     """A structured array of `BEAM_DTYPE` plus the firewall's count of dropped beams."""
 
     data: np.ndarray
     dropped_nonfinite: int = 0
     dropped_empty: int = 0
-
-    def __len__(self) -> int:
-        return len(self.data)
-
-    def __getitem__(self, field: str) -> np.ndarray:
-        return self.data[field]
 
     @staticmethod
     def empty() -> BeamBatch:
@@ -78,17 +85,11 @@ POINT_DTYPE = np.dtype([
 
 
 @dataclass(frozen=True)
-class PointBatch:
+class PointBatch(_Records):
     """One pass's volume photons. Their power carries the collision weight σs Tr / pdf
     (σs/σt in grey media), so point-data estimators take no explicit σs (theory.md §1)."""
 
     data: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.data)
-
-    def __getitem__(self, field: str) -> np.ndarray:
-        return self.data[field]
 
     @staticmethod
     def build(position, direction, power, medium, bounce) -> PointBatch:
@@ -118,17 +119,11 @@ SURFACE_PHOTON_DTYPE = np.dtype([
 
 
 @dataclass(frozen=True)
-class SurfacePhotonBatch:
+class SurfacePhotonBatch(_Records):
     """One pass's surface photons: the flux arriving at diffuse surfaces by indirect paths.
     The radiance estimate is L = (albedo/π) Σ K_r(d) Φ (beamviz/estimators/surface_photons)."""
 
     data: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.data)
-
-    def __getitem__(self, field: str) -> np.ndarray:
-        return self.data[field]
 
     @staticmethod
     def empty() -> SurfacePhotonBatch:

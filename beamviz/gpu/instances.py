@@ -93,3 +93,27 @@ class InstanceBuffer:
 
     def release(self) -> None:
         self._release_buffers()
+
+
+class SplatPass:
+    """What the three splat passes share: their program's instance buffer (`instances`,
+    made by the subclass), its record count and reallocations, upload and release."""
+
+    instances: InstanceBuffer
+
+    @property
+    def count(self) -> int:
+        return self.instances.count
+
+    @property
+    def reallocations(self) -> int:
+        return self.instances.reallocations
+
+    def upload(self, instances: np.ndarray) -> None:
+        """Write this pass's records (beamviz.gpu.layouts), growing the buffer only when they
+        do not fit."""
+        self.instances.upload(instances)
+
+    def release(self) -> None:
+        self.instances.release()
+

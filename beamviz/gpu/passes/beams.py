@@ -4,11 +4,10 @@ additively blended into the pass target."""
 from __future__ import annotations
 
 import moderngl
-import numpy as np
 
 from beamviz.camera import PinholeCamera
 from beamviz.gpu.grid import GridTextures
-from beamviz.gpu.instances import InstanceBuffer
+from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
@@ -17,7 +16,7 @@ from beamviz.progressive import RADIUS_MIN
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 
 
-class BeamSplatPass:
+class BeamSplatPass(SplatPass):
     """Owns the beam program, the reusable instance buffer and its vertex array."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
@@ -36,18 +35,6 @@ class BeamSplatPass:
         self.instances = InstanceBuffer(ctx, self.program, BEAM_INSTANCE_DTYPE,
                                         beam_vertex_content)
 
-    @property
-    def count(self) -> int:
-        return self.instances.count
-
-    @property
-    def reallocations(self) -> int:
-        return self.instances.reallocations
-
-    def upload(self, instances: np.ndarray) -> None:
-        """Write this pass's beams, growing (by doubling) only when they do not fit."""
-        self.instances.upload(instances)
-
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
                 jitter: tuple[float, float], near: float, far: float) -> None:
@@ -64,5 +51,3 @@ class BeamSplatPass:
         self.instances.splat(target, camera, jitter, near, far, radius=radius,
                              layers=camera_textures.layers, uniforms=uniforms)
 
-    def release(self) -> None:
-        self.instances.release()

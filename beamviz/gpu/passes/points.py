@@ -9,10 +9,9 @@ depth comes from `CameraTextures`' per-interval layers).
 from __future__ import annotations
 
 import moderngl
-import numpy as np
 
 from beamviz.camera import PinholeCamera
-from beamviz.gpu.instances import InstanceBuffer
+from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import POINT_INSTANCE_DTYPE, point_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
@@ -20,7 +19,7 @@ from beamviz.gpu.targets import CameraTextures, PassTarget
 SURFACE_UNIT, DEPTH_UNIT, SCATTER_UNIT = 0, 1, 2
 
 
-class PointSplatPass:
+class PointSplatPass(SplatPass):
     """Owns the point program and its reusable instance buffer."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str) -> None:
@@ -29,19 +28,6 @@ class PointSplatPass:
         self.program = shaders.program(ctx, "passes/points.glsl", defines)
         self.instances = InstanceBuffer(ctx, self.program, POINT_INSTANCE_DTYPE,
                                         point_vertex_content)
-
-    @property
-    def count(self) -> int:
-        return self.instances.count
-
-    @property
-    def reallocations(self) -> int:
-        return self.instances.reallocations
-
-    def upload(self, instances: np.ndarray) -> None:
-        """Write this pass's photons (`layouts.pack_points`), growing the buffer only when
-        they do not fit."""
-        self.instances.upload(instances)
 
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -58,5 +44,3 @@ class PointSplatPass:
                                        "u_camera_depth": DEPTH_UNIT,
                                        "u_camera_scatters": SCATTER_UNIT})
 
-    def release(self) -> None:
-        self.instances.release()

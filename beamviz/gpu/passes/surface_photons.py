@@ -19,7 +19,7 @@ from beamviz.beams import SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_photons import NORMAL_COS_MIN
 from beamviz.gpu.grid import GridTextures
-from beamviz.gpu.instances import InstanceBuffer
+from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.passes.surfaces import (
     CAMERA_DEPTH_UNIT,
     DISTANCE_UNIT,
@@ -49,7 +49,7 @@ def pack_surface_photons(photons: SurfacePhotonBatch, eye: np.ndarray) -> np.nda
     return out
 
 
-class SurfacePhotonPass:
+class SurfacePhotonPass(SplatPass):
     """Owns the surface photon program and its reusable instance buffer."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
@@ -70,14 +70,6 @@ class SurfacePhotonPass:
         self.program = shaders.program(ctx, "passes/surface_photons.glsl", defines)
         self.instances = InstanceBuffer(ctx, self.program, SURFACE_PHOTON_INSTANCE_DTYPE,
                                         _vertex_content)
-
-    @property
-    def count(self) -> int:
-        return self.instances.count
-
-    def upload(self, instances: np.ndarray) -> None:
-        """Write this pass's photons, growing the buffer only when they do not fit."""
-        self.instances.upload(instances)
 
     def execute(self, target: PassTarget, surfaces: SurfacePass,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -100,8 +92,6 @@ class SurfacePhotonPass:
         self.instances.splat(target, camera, jitter, near, far, radius=radius,
                              layers=camera_textures.layers, uniforms=uniforms)
 
-    def release(self) -> None:
-        self.instances.release()
 
 
 def _vertex_content(program: moderngl.Program, buffer: moderngl.Buffer) -> tuple:
