@@ -167,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
     reference.add_argument("scene", type=Path)
     reference.add_argument("-o", "--output", type=Path, required=True, help="reference EXR")
     reference.add_argument("--spp", type=_positive_int, default=256, help="samples per pixel")
+    reference.add_argument("--variant", help="Mitsuba variant (default scalar_rgb, which always "
+                                             "runs; llvm_ad_rgb is faster where LLVM is installed)")
 
     converge = sub.add_parser("converge", help="error against a reference vs seconds, per "
                                                 "setting (CSV, plot, time-to-error table)")
@@ -444,7 +446,7 @@ def _reference(args: argparse.Namespace) -> int:
     from beamviz.accuracy.reference import make_reference
 
     _check_output(args.output, "-o")
-    print(make_reference(args.scene, spp=args.spp, out=args.output))
+    print(make_reference(args.scene, spp=args.spp, out=args.output, variant=args.variant))
     return 0
 
 
