@@ -378,6 +378,8 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
         f"({int(c['Shooter/light paths'])} light paths), {renderer.backend.name} backend, "
         f"{render_s:.2f} s: " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items())
         + f"; final radius {renderer.last_radius:.3g} m"
+        + (f", surface photons' {renderer.surface_radius(done):.3g} m"
+           if done and renderer.plan.surface_photons.on else "")
         + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)"),
         file=sys.stderr,
     )
