@@ -20,16 +20,29 @@ FOG_BOX: dict[str, Any] = {
 }
 
 
-def fog_box(**overrides: Any) -> Scene:
-    """The FOG_BOX dict with dotted overrides, e.g. fog_box(**{"medium.0.g": 0.5})."""
-    data = copy.deepcopy(FOG_BOX)
-    for path, value in overrides.items():
+def with_changes(base: dict[str, Any], **changes: Any) -> dict[str, Any]:
+    """A deep copy of `base` with dotted-path changes (``**{"render.seed": 4}``, list items
+    by index: ``"light.0.power"``); a value of `...` deletes the key."""
+    data = copy.deepcopy(base)
+    for path, value in changes.items():
         node: Any = data
         *parents, last = path.split(".")
         for p in parents:
             node = node[int(p)] if isinstance(node, list) else node[p]
-        if isinstance(node, list):
+        if value is ...:
+            del node[int(last) if isinstance(node, list) else last]
+        elif isinstance(node, list):
             node[int(last)] = value
         else:
             node[last] = value
-    return scene_from_dict(data)
+    return data
+
+
+def build(base: dict[str, Any], **changes: Any) -> Scene:
+    """`base` with dotted-path changes (`with_changes`) as a Scene."""
+    return scene_from_dict(with_changes(base, **changes))
+
+
+def fog_box(**overrides: Any) -> Scene:
+    """The FOG_BOX dict with dotted overrides, e.g. fog_box(**{"medium.0.g": 0.5})."""
+    return build(FOG_BOX, **overrides)

@@ -3,11 +3,9 @@ tracer converges fast: lights outside the media, the camera outside, 32×32 film
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
-from beamviz.scene.load import scene_from_dict
-from beamviz.scene.model import Scene
+from tests.scenes import build  # noqa: F401  (re-exported: the tests call scenes.build)
 
 # A spot light above a box of fog shines down into it; its cone is fully inside the box
 # top, and a diffuse floor inside the fog (with a small block on the left) catches the light.
@@ -101,18 +99,3 @@ DIRECT_ASYMMETRIC: dict[str, Any] = {
          "material": {"type": "diffuse", "albedo": [0.2, 0.4, 0.8]}},
     ],
 }
-
-
-def build(base: dict[str, Any], **overrides: Any) -> Scene:
-    """`base` with dotted overrides (e.g. ``**{"render.seed": 4}``) as a Scene."""
-    data = copy.deepcopy(base)
-    for path, value in overrides.items():
-        node: Any = data
-        *parents, last = path.split(".")
-        for p in parents:
-            node = node[int(p)] if isinstance(node, list) else node[p]
-        if isinstance(node, list):
-            node[int(last)] = value
-        else:
-            node[last] = value
-    return scene_from_dict(data)

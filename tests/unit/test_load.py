@@ -7,7 +7,6 @@ missing file, non-finite TOML literals, mesh paths relative to the scene file).
 
 from __future__ import annotations
 
-import copy
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from beamviz.errors import BeamvizInputError, SceneError
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import VACUUM, prepare
+from tests.scenes import with_changes
 
 REPO = Path(__file__).resolve().parents[2]
 SPOTLIGHT_FOG = REPO / "scenes" / "spotlight_fog.toml"
@@ -50,19 +50,7 @@ OPEN_TETRA_OBJ = TETRA_VERTICES + "f 1 3 2\nf 1 2 4\nf 1 4 3\n"
 
 def base(**changes: Any) -> dict[str, Any]:
     """A deep copy of BASE with dotted-path changes; a value of `...` deletes the key."""
-    data = copy.deepcopy(BASE)
-    for path, value in changes.items():
-        node: Any = data
-        *parents, last = path.split(".")
-        for p in parents:
-            node = node[int(p)] if isinstance(node, list) else node[p]
-        if value is ...:
-            del node[int(last) if isinstance(node, list) else last]
-        elif isinstance(node, list):
-            node[int(last)] = value
-        else:
-            node[last] = value
-    return data
+    return with_changes(BASE, **changes)
 
 
 def dict_error(data: dict[str, Any], **kwargs: Any) -> SceneError:
