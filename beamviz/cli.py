@@ -213,34 +213,14 @@ def _check_output(path: Path, flag: str) -> None:
         raise BeamvizInputError(f"{flag} {path}: is a folder, expected a file name")
 
 
-def _check_estimator(backend: str, estimator: str, prepared) -> None:
-    """An estimator the backend or the scene's media cannot do is an input error."""
-    from beamviz.estimators import registry
-
-    try:
-        registry.get(estimator)
-        if backend == "gpu":
-            from beamviz.render_gpu import check_gpu_estimator
-
-            check_gpu_estimator(prepared, estimator)
-        elif estimator != "bb1d" and prepared.media.heterogeneous.any():
-            raise ValueError(f"estimator {estimator!r} supports homogeneous media only; this "
-                             "scene has grid media (use bb1d)")
-    except ValueError as err:
-        raise BeamvizInputError(f"--estimator {estimator}: {err}") from None
-
-
 def _make_backend(name: str, prepared, estimator: str = "bb1d"):
-    from beamviz.render_cpu import CpuBackend
-
-    _check_estimator(name, estimator, prepared)
-    if name == "cpu":
-        return CpuBackend(prepared, estimator=estimator)
     from beamviz.gpu.context import GpuUnavailable
-    from beamviz.render_gpu import GpuBackend
+    from beamviz.render import make_backend
 
     try:
-        return GpuBackend(prepared, estimator=estimator)
+        return make_backend(prepared, name, estimator)
+    except ValueError as err:  # an estimator the backend or the scene's media cannot do
+        raise BeamvizInputError(f"--estimator {estimator}: {err}") from None
     except GpuUnavailable as err:
         hint = "use --backend cpu to render without OpenGL"
         raise BackendUnavailableError(f"{err} ({hint})") from None

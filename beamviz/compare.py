@@ -4,7 +4,7 @@ count and compare each with a reference image.
 Every estimator gets its own `Renderer(prepared, CpuBackend(prepared, estimator=name))` on
 the same prepared scene and seed, so pass i shoots the same light paths for all of them and
 the comparison isolates the estimator. With `backend="gpu"` the estimators that the GPU
-draws (bb1d and bp2d, `render_gpu.GPU_ESTIMATORS`) run on `GpuBackend` instead, so beams
+draws (bb1d and bp2d, `registry.GPU_ESTIMATORS`) run on `GpuBackend` instead, so beams
 and points can be compared at equal time where they would really run. The reference is
 given, or a long Beam×Beam 1D render on the same backend (REFERENCE_FACTOR × the passes, or
 × the time budget, of the estimators).
@@ -37,8 +37,7 @@ from beamviz.estimators import registry
 from beamviz.output.atomic import write_atomically
 from beamviz.output.exr import write_exr
 from beamviz.output.png import tonemap
-from beamviz.render import Renderer
-from beamviz.render_cpu import CpuBackend
+from beamviz.render import Renderer, make_backend
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import PreparedScene, prepare
@@ -87,17 +86,9 @@ def _prepare(scene: m.Scene | PreparedScene | str | os.PathLike) -> PreparedScen
     return prepare(load_scene(scene))
 
 
-def _backend(prepared: PreparedScene, name: str, backend: str):
-    if backend == "gpu":
-        from beamviz.render_gpu import GpuBackend
-
-        return GpuBackend(prepared, estimator=name)
-    return CpuBackend(prepared, estimator=name)
-
-
 def _render(prepared: PreparedScene, name: str, passes: int, time_budget: float | None,
             backend: str = "cpu") -> tuple[np.ndarray, Renderer, float]:
-    renderer = Renderer(prepared, _backend(prepared, name, backend))
+    renderer = Renderer(prepared, make_backend(prepared, backend, name))
     t0 = time.perf_counter()
     renderer.run(passes, time_budget=time_budget)
     seconds = time.perf_counter() - t0
@@ -151,13 +142,11 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
     if backend not in ("cpu", "gpu"):
         raise BeamvizInputError(f"--backend {backend}: expected cpu or gpu")
     if backend == "gpu":
-        from beamviz.render_gpu import GPU_ESTIMATORS
-
-        cpu_only = [e for e in estimators if e not in GPU_ESTIMATORS]
+        cpu_only = [e for e in estimators if e not in registry.GPU_ESTIMATORS]
         if cpu_only:
             raise BeamvizInputError(
                 f"--estimators: {', '.join(cpu_only)} run on the CPU only; the GPU backend "
-                f"draws {', '.join(GPU_ESTIMATORS)} (use --backend cpu)")
+                f"draws {', '.join(registry.GPU_ESTIMATORS)} (use --backend cpu)")
     prepared = _prepare(scene)
     if jitter is not None and jitter != prepared.settings.jitter:
         scene_j = replace(prepared.scene, render=replace(prepared.settings, jitter=jitter))

@@ -43,6 +43,21 @@ class Backend(Protocol):
     def close(self) -> None: ...
 
 
+def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d") -> Backend:
+    """The "gpu" (OpenGL) or "cpu" (float64 reference) backend rendering `estimator`.
+    Raises ValueError when the backend cannot render it for this scene
+    (`registry.check_supported`), and GpuUnavailable when no GL context can be made."""
+    if backend == "cpu":
+        from beamviz.render_cpu import CpuBackend
+
+        return CpuBackend(prepared, estimator=estimator)
+    if backend != "gpu":
+        raise ValueError(f"backend {backend!r}: expected 'gpu' or 'cpu'")
+    from beamviz.render_gpu import GpuBackend
+
+    return GpuBackend(prepared, estimator=estimator)
+
+
 def pass_jitter(prepared: PreparedScene, pass_index: int) -> tuple[float, float]:
     """Sub-pixel offset of pass i, in pixels in [-0.5, 0.5); zero when jitter is off."""
     if not prepared.settings.jitter:

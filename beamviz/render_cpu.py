@@ -96,7 +96,7 @@ class CpuBackend:
 
     def __init__(self, prepared: PreparedScene, estimator: str = "bb1d") -> None:
         self.prepared = prepared
-        self.estimator = registry.get(estimator)
+        self.estimator = registry.check_supported(estimator, prepared.media, "cpu")
         self.blur_dimension = self.estimator.dimension
         self.needs_points = self.estimator.needs_points
 

@@ -43,19 +43,6 @@ from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
 
-GPU_ESTIMATORS = ("bb1d", "bp2d")  # medium estimators with a splat pass (beams, points)
-
-
-def check_gpu_estimator(prepared: PreparedScene, estimator: str) -> None:
-    """Raise ValueError unless the GPU backend can draw `estimator` for this scene."""
-    registry.get(estimator)  # an unknown name says so, with the known ones
-    if estimator not in GPU_ESTIMATORS:
-        raise ValueError(f"estimator {estimator!r} has no GPU implementation; the GPU backend "
-                         f"draws {', '.join(GPU_ESTIMATORS)} (use the CPU backend)")
-    if estimator != "bb1d" and prepared.media.heterogeneous.any():
-        raise ValueError(f"estimator {estimator!r} supports homogeneous media only; this scene "
-                         "has grid media (use bb1d)")
-
 
 class GpuBackend:
     """Evaluates pass images with OpenGL (see the module docstring)."""
@@ -66,10 +53,10 @@ class GpuBackend:
 
     def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None, *,
                  estimator: str = "bb1d") -> None:
-        check_gpu_estimator(prepared, estimator)  # before any GL object is made
+        chosen = registry.check_supported(estimator, prepared.media, "gpu")  # before any GL
         self.estimator = estimator
-        self.blur_dimension = registry.get(estimator).dimension
-        self.needs_points = registry.get(estimator).needs_points
+        self.blur_dimension = chosen.dimension
+        self.needs_points = chosen.needs_points
         self.prepared = prepared
         self.owns_context = ctx is None
         self.ctx = create_headless() if ctx is None else ctx

@@ -164,19 +164,16 @@ def parse_vary(vary: dict[str, list] | None) -> dict[str, list]:
 def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d"):
     """The renderer backend: the GPU rasterizer for the estimators it draws (bb1d, bp2d)
     unless `backend` is "cpu"; the CPU reference for every other estimator."""
-    from beamviz.render_cpu import CpuBackend
+    from beamviz.estimators.registry import GPU_ESTIMATORS
+    from beamviz.render import make_backend as backend_for
 
     if backend not in ("gpu", "cpu"):
         raise BeamvizInputError(f"backend {backend!r}: expected 'gpu' or 'cpu'")
-    if backend == "gpu":
-        from beamviz.render_gpu import GPU_ESTIMATORS, GpuBackend
-
-        if estimator in GPU_ESTIMATORS:
-            try:
-                return GpuBackend(prepared, estimator=estimator)
-            except ValueError as err:  # e.g. bp2d with grid media
-                raise BeamvizInputError(f"--vary estimator={estimator}: {err}") from None
-    return CpuBackend(prepared, estimator=estimator)
+    try:
+        return backend_for(prepared, backend if estimator in GPU_ESTIMATORS else "cpu",
+                           estimator)
+    except ValueError as err:  # e.g. bp2d with grid media
+        raise BeamvizInputError(f"--vary estimator={estimator}: {err}") from None
 
 
 def blocked(reference: Reference, roi: metrics.Roi, block: int

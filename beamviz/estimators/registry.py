@@ -53,13 +53,18 @@ def _bb1d(x: EstimateInputs) -> np.ndarray:
                                 x.kernel, x.grid_depth)
 
 
-def _leg(x: EstimateInputs, name: str) -> CameraLeg:
-    """The camera leg of the homogeneous-media estimators (all but bb1d): their closed forms
-    and transmittance assume constant σ per medium interval."""
-    grid = getattr(x.media, "heterogeneous", None)
-    if grid is not None and np.any(grid):
+def _require_homogeneous(name: str, media: MediaTable) -> None:
+    """All estimators but bb1d assume constant σ per medium interval (their closed forms and
+    transmittance): refuse grid media."""
+    grid = getattr(media, "heterogeneous", None)
+    if name != "bb1d" and grid is not None and np.any(grid):
         raise ValueError(f"estimator {name!r} supports homogeneous media only; this scene "
                          "has grid media (use bb1d)")
+
+
+def _leg(x: EstimateInputs, name: str) -> CameraLeg:
+    """The camera leg of the homogeneous-media estimators (all but bb1d)."""
+    _require_homogeneous(name, x.media)
     return CameraLeg.from_walk(x.walk, x.media)
 
 
@@ -104,8 +109,22 @@ ESTIMATORS: dict[str, Estimator] = {e.name: e for e in (
 )}
 
 
+GPU_ESTIMATORS = ("bb1d", "bp2d")  # those the GPU backend draws (beam and point splats)
+
+
 def get(name: str) -> Estimator:
     try:
         return ESTIMATORS[name]
     except KeyError:
         raise ValueError(f"unknown estimator {name!r}; known: {', '.join(ESTIMATORS)}") from None
+
+
+def check_supported(name: str, media: MediaTable, backend: str) -> Estimator:
+    """The estimator `name`, or ValueError saying why `backend` ("cpu" or "gpu") cannot
+    render it for a scene with these media."""
+    estimator = get(name)
+    if backend == "gpu" and name not in GPU_ESTIMATORS:
+        raise ValueError(f"estimator {name!r} has no GPU implementation; the GPU backend "
+                         f"draws {', '.join(GPU_ESTIMATORS)} (use the CPU backend)")
+    _require_homogeneous(name, media)
+    return estimator
