@@ -25,7 +25,12 @@ import numpy as np
 from beamviz.accuracy import metrics, plots
 from beamviz.accuracy.converge import blocked, run_converge
 from beamviz.accuracy.mitsuba_scene import convert, surface_pixels
-from beamviz.accuracy.reference import cached_reference, load_reference, render_spec
+from beamviz.accuracy.reference import (
+    cached_reference,
+    load_reference,
+    render_spec,
+    save_reference,
+)
 from beamviz.resources import data_folder
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
@@ -181,8 +186,6 @@ def main(argv: list[str] | None = None) -> None:
                            progress=lambda n, s: print(f"reference: {n} spp, {s:.0f} s",
                                                        flush=True) if n % 8192 == 0 else None)
     ref_path = args.work / "spotlight_fog_128_reference.exr"
-    from beamviz.accuracy.reference import save_reference
-
     save_reference(ref, ref_path)
     print(f"reference: {ref.spp} spp in {ref.seconds:.0f} s, noise {ref.noise_rel_rmse():.4f}")
 
@@ -222,8 +225,6 @@ def main(argv: list[str] | None = None) -> None:
 
 def smoke_figure(args: argparse.Namespace) -> None:
     """The grid-medium scene: error vs time for deep shadow map resolutions (GPU)."""
-    from beamviz.accuracy.reference import save_reference
-
     scene = scene_copy(args.work, 64, 64, "smoke_shaft")
     ref = cached_reference(prepare(load_scene(scene)), spp=args.smoke_spp)
     ref_path = args.work / "smoke_shaft_64_reference.exr"

@@ -45,6 +45,12 @@ def _agreement(mi, make_backend, scene, passes=PASSES, snapshots=()):
     return a, run, ref, kept
 
 
+def _assert_means_agree(a) -> None:
+    """The image means agree per channel: within 1.5 % and |z| < 4 (the docstring's bound)."""
+    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
+    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+
+
 @pytest.mark.parametrize("block_material", ["diffuse", "mirror"])
 def test_spot_shining_into_fog(mi, make_backend, block_material):
     """Spot outside a fog box (g = 0.5, chromatic σs), a diffuse floor in the fog and a block
@@ -54,8 +60,7 @@ def test_spot_shining_into_fog(mi, make_backend, block_material):
                 else {"type": "diffuse", "albedo": [0.2, 0.5, 0.8]})
     scene = scenes.build(scenes.SPOT_INTO_FOG, **{"shape.1.material": material})
     a, _, ref, kept = _agreement(mi, make_backend, scene, snapshots=(16,))
-    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
-    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    _assert_means_agree(a)
     assert a.block_rel_rmse < 0.035, a.describe()
     # The error keeps falling with passes (measured 3.1 % → 2.3 % from 16 to 64 passes).
     from beamviz.accuracy import metrics
@@ -67,8 +72,7 @@ def test_spot_shining_into_fog(mi, make_backend, block_material):
 def test_point_light_and_fog_bounded_by_a_sphere(mi, make_backend):
     """A null sphere holds the smoke (σt > 1: Mitsuba's `scale`), backward scattering."""
     a, *_ = _agreement(mi, make_backend, scenes.build(scenes.POINT_FOG_SPHERE))
-    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
-    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    _assert_means_agree(a)
     assert a.block_z_max < a.block_z_limit, a.describe()
     assert a.block_rel_rmse < 0.025, a.describe()
 
@@ -77,8 +81,7 @@ def test_multiple_scattering(mi, make_backend):
     """max_bounces = 4 against Mitsuba's max_depth = 6 (a medium-only scene, so beamviz's
     direct-only surfaces do not matter)."""
     a, *_ = _agreement(mi, make_backend, scenes.build(scenes.SPOT_MULTIPLE))
-    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
-    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    _assert_means_agree(a)
     assert a.block_z_max < a.block_z_limit, a.describe()
     assert a.block_rel_rmse < 0.025, a.describe()
 
@@ -92,8 +95,7 @@ def test_indirect_light_on_surfaces(mi, make_backend):
     light (its pass noise, see above); block rel RMSE 1.1 … 1.5 % (2.0 % with seed 3)."""
     scene = scenes.build(scenes.SPOT_INTO_FOG, **{"render.max_bounces": 3, "render.seed": 4})
     a, *_ = _agreement(mi, make_backend, scene)
-    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
-    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    _assert_means_agree(a)
     assert a.block_rel_rmse < 0.025, a.describe()
 
 
@@ -104,6 +106,5 @@ def test_spot_into_grid_smoke(mi, make_backend):
     Measured (GPU): mean +0.39 % (z 1.6), block |z| max 2.2 against 4.0, block rel RMSE
     1.3 %; the cone's edges are in view, so as for the fog box only the RMSE is bounded."""
     a, *_ = _agreement(mi, make_backend, scenes.build(scenes.SPOT_INTO_SMOKE))
-    assert np.all(np.abs(a.mean_rel_diff) < 0.015), a.describe()
-    assert np.all(np.abs(a.mean_z) < 4.0), a.describe()
+    _assert_means_agree(a)
     assert a.block_rel_rmse < 0.025, a.describe()
