@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from beamviz.accuracy.metrics import rel_rmse
 from beamviz.beams import BeamBatch
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend
@@ -20,14 +21,10 @@ from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
+from tests.gpu.matching import TOLERANCE, assert_matches
 from tests.scenes import FOG_BOX
 
 JITTER = (0.23, -0.31)
-TOLERANCE = 1e-3
-
-
-def _rel_rmse(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
 def _compare(ctx, prepared, beams: BeamBatch, radius: float, *, min_lit: int = 20):
@@ -39,11 +36,7 @@ def _compare(ctx, prepared, beams: BeamBatch, radius: float, *, min_lit: int = 2
         got = gpu.render_pass(beams, radius, JITTER) - empty
     finally:
         gpu.close()
-    lit = int(np.count_nonzero(ref.sum(axis=2) > 0))
-    assert lit >= min_lit, f"the case lights only {lit} pixels: it tests nothing"
-    assert np.all(np.isfinite(got)) and np.all(got >= 0)
-    err = _rel_rmse(got, ref)
-    assert err < TOLERANCE, f"relative RMSE {err:.2e} over {lit} lit pixels"
+    assert_matches(got, ref, min_lit=min_lit)
     return ref
 
 
@@ -146,5 +139,5 @@ def test_progressive_gpu_equals_cpu(gpu_ctx, kernel):
         gpu.run(4)
     finally:
         gpu.close()
-    assert _rel_rmse(gpu.image, cpu.image) < TOLERANCE
+    assert rel_rmse(gpu.image, cpu.image) < TOLERANCE
     assert gpu.backend.beam_pass.reallocations == 1  # the instance buffer is reused

@@ -13,15 +13,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from beamviz.accuracy.metrics import rel_rmse
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.prepare import prepare
 from tests.hetero_scenes import smoke_scene
-
-
-def _rel(a, b):
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
 def _errors_against_cpu(gpu_ctx, scene, check_backend=None):
@@ -43,9 +40,9 @@ def _errors_against_cpu(gpu_ctx, scene, check_backend=None):
         gpu = Renderer(p, backend)
         try:
             gpu.run(2)
-            early = _rel(gpu.image, cpu_early)
+            early = rel_rmse(gpu.image, cpu_early)
             gpu.run(12)
-            errors[resolution] = (early, _rel(gpu.image, cpu.image))
+            errors[resolution] = (early, rel_rmse(gpu.image, cpu.image))
             assert gpu.counters.values["Deep shadow maps/built"] == 12
             assert np.all(np.isfinite(gpu.image)) and np.all(gpu.image >= 0)
         finally:

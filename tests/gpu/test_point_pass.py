@@ -20,6 +20,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from beamviz.accuracy.metrics import rel_rmse
 from beamviz.beams import BeamBatch, PointBatch
 from beamviz.output.exr import read_exr
 from beamviz.render import Renderer
@@ -30,15 +31,11 @@ from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
 from tests.analytic import hg, single_scattering_reference, single_scattering_scene
+from tests.gpu.matching import TOLERANCE, assert_matches
 from tests.scenes import FOG_BOX
 
 JITTER = (0.23, -0.31)
-TOLERANCE = 1e-3
 KERNELS = ["box", "epanechnikov"]
-
-
-def _rel_rmse(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
 def _compare(ctx, prepared, points: PointBatch, radius: float, *, min_lit: int = 20):
@@ -54,11 +51,7 @@ def _compare(ctx, prepared, points: PointBatch, radius: float, *, min_lit: int =
                     for backend in (cpu, gpu))
     finally:
         gpu.close()
-    lit = int(np.count_nonzero(ref.sum(axis=2) > 0))
-    assert lit >= min_lit, f"the case lights only {lit} pixels: it tests nothing"
-    assert np.all(np.isfinite(got)) and np.all(got >= 0)
-    err = _rel_rmse(got, ref)
-    assert err < TOLERANCE, f"relative RMSE {err:.2e} over {lit} lit pixels"
+    assert_matches(got, ref, min_lit=min_lit)
     return ref
 
 
@@ -204,7 +197,7 @@ def test_progressive_gpu_equals_cpu(gpu_ctx):
     assert gpu.backend.blur_dimension == 2 and gpu.backend.needs_points
     assert gpu.last_radius == pytest.approx(cpu.last_radius)
     assert gpu.counters.values["Shooter/volume photons"] > 10_000
-    assert _rel_rmse(gpu.image, cpu.image) < TOLERANCE
+    assert rel_rmse(gpu.image, cpu.image) < TOLERANCE
     assert gpu.backend.point_pass.reallocations == 1  # the instance buffer is reused
 
 

@@ -16,6 +16,7 @@ import copy
 import numpy as np
 import pytest
 
+from beamviz.accuracy.metrics import rel_rmse
 from beamviz.beams import BeamBatch
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend, trace_camera
@@ -23,14 +24,10 @@ from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
+from tests.gpu.matching import TOLERANCE, assert_matches
 from tests.surface_photon_scenes import CAUSTIC_BOX, caustic_box, caustic_radiance
 
 JITTER = (0.23, -0.31)
-TOLERANCE = 1e-3
-
-
-def _rel_rmse(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
 def _room(*, kernel="box", fog=False, camera=None):
@@ -66,12 +63,7 @@ def _compare(ctx, prepared, radius: float, *, min_lit: int = 200):
                - gpu.render_pass(empty, 0.01, JITTER))
     finally:
         gpu.close()
-    lit = int(np.count_nonzero(ref.sum(axis=2) > 0))
-    assert lit >= min_lit, f"the case lights only {lit} pixels: it tests nothing"
-    assert np.all(np.isfinite(got))
-    err = _rel_rmse(got, ref)
-    assert err < TOLERANCE, f"relative RMSE {err:.2e} over {lit} lit pixels"
-    return err
+    return assert_matches(got, ref, min_lit=min_lit, nonnegative=False)
 
 
 @pytest.mark.parametrize("kernel", ["box", "epanechnikov"])
@@ -115,7 +107,7 @@ def test_caustic_gpu_matches_cpu_and_the_virtual_spot_light(gpu_ctx):
             renderer.close()
         images[name] = renderer.image
         assert renderer.counters.values["Surface photons/stored"] == 4 * 20000
-    err = _rel_rmse(images["gpu"], images["cpu"])
+    err = rel_rmse(images["gpu"], images["cpu"])
     assert err < TOLERANCE, f"GPU vs CPU relative RMSE {err:.2e}"
     frame = trace_camera(prepared, (0.0, 0.0), shade_surfaces=False)
     points = prepared.camera.position + frame.directions * frame.walk.end_t[:, None]
