@@ -67,13 +67,13 @@ from typing import Any
 import numpy as np
 
 from beamviz.errors import SceneError
+from beamviz.numerics import ISOTROPIC_G  # |g| below it is written as Mitsuba's `isotropic`
 from beamviz.raycast import MISS
 from beamviz.scene import geometry
 from beamviz.scene import model as m
 from beamviz.scene.prepare import VACUUM, PreparedScene
 
 CONVERTER_VERSION = 1  # bump when the mapping changes, so cached references are re-rendered
-ISOTROPIC_G = 1e-3  # |g| below this is written as Mitsuba's `isotropic` (beamviz does the same)
 
 
 class UnsupportedFeatureError(SceneError):

@@ -13,6 +13,8 @@ It owns everything between a file under ``shaders/`` and a linked ``moderngl.Pro
   ``FRAGMENT_SHADER`` / ``GEOMETRY_SHADER`` (...). For each stage the library prepends
   ``#version 450 core``, ``#define <STAGE>_SHADER`` and the caller's ``#define``\\ s. Files
   must not write ``#version`` themselves.
+- **Shared constants**: every program gets ``beamviz.numerics.GLSL_DEFINES`` (the thresholds
+  the CPU code uses too) before the caller's defines, which may override them.
 - **Defines from Python**: ints, floats (always written with a decimal point or exponent, so
   GLSL types them as float), bools (0/1), strings (verbatim) and None (a bare flag).
 - **Error mapping**: ``#line`` directives number the lines so that a driver message such as
@@ -51,6 +53,7 @@ from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
+from beamviz.numerics import GLSL_DEFINES
 from beamviz.resources import data_folder
 
 if TYPE_CHECKING:
@@ -461,9 +464,10 @@ class ShaderLibrary:
     def _frozen_defines(
         self, name: str, defines: Mapping[str, DefineValue] | None
     ) -> tuple[tuple[str, str], ...]:
-        """Validate and format ``defines``; sorted, so the result is a cache key."""
+        """Validate and format the shared numeric defines (``beamviz.numerics``) and
+        ``defines``, which override them; sorted, so the result is a cache key."""
         frozen: list[tuple[str, str]] = []
-        for key, value in (defines or {}).items():
+        for key, value in {**GLSL_DEFINES, **(defines or {})}.items():
             if not isinstance(key, str) or not _IDENT_RE.match(key):
                 raise ShaderError(f"define name {key!r} is not a GLSL identifier", name=name)
             # GLSL reserves GL_ prefixes and double underscores; stage macros are ours.

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-ISOTROPIC_G = 1e-3  # below this |g| the phase is treated as isotropic (sampling divides by 2g)
+from beamviz.numerics import ISOTROPIC_G
+
 INV_4PI = 1.0 / (4.0 * np.pi)
 
 

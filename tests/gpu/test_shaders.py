@@ -20,6 +20,7 @@ from beamviz.gpu.shaders import (
     format_define,
     shader_root,
 )
+from beamviz.numerics import GLSL_DEFINES, RADIUS_MIN
 
 VS_ONLY_MAIN = "void main() { gl_Position = vec4(0.0); }"
 
@@ -191,14 +192,22 @@ def test_reserved_or_bad_define_names(tmp_path: Path, name: str) -> None:
 
 
 def test_defines_follow_the_stage_macro_sorted(tmp_path: Path) -> None:
+    """The caller's defines and the shared ones (beamviz.numerics), sorted by name."""
     write(tmp_path, "main.glsl", lines("#if defined VERTEX_SHADER", "#endif"))
     src = ShaderLibrary(tmp_path).source("main.glsl", "VERTEX_SHADER", {"B": 2.0, "A": None})
-    assert src.source_map.preamble == (
-        "#version 450 core",
-        "#define VERTEX_SHADER",
-        "#define A",
-        "#define B 2.0",
-    )
+    shared = {f"#define {k} {v!r}": k for k, v in GLSL_DEFINES.items()}
+    expected = sorted([*shared, "#define A", "#define B 2.0"],
+                      key=lambda line: shared.get(line, line.split()[1]))
+    assert src.source_map.preamble == ("#version 450 core", "#define VERTEX_SHADER", *expected)
+
+
+def test_shared_constants_are_required(gpu_ctx: moderngl.Context, tmp_path: Path) -> None:
+    """A program compiled without the shared defines fails loudly instead of using copies."""
+    source = "#version 450 core\n#define FRAGMENT_SHADER\n" + (
+        shader_root() / "common" / "constants.glsl").read_text() + "\nvoid main() {}\n"
+    with pytest.raises(moderngl.Error, match="shared constants missing"):
+        gpu_ctx.program(vertex_shader="#version 450 core\nvoid main() {}\n",
+                        fragment_shader=source)
 
 
 # ------------------------------------------------------------------------------------------
@@ -350,9 +359,9 @@ def test_define_injection_types_and_values(run_probe, f_value: float) -> None:
     values, kinds = out[0, 0], out[0, 1]
     expected = np.array([f_value, 7.0, 1.0, 2.5e-6], np.float32)
     np.testing.assert_array_equal(values, expected)
-    # F_VALUE and the PARALLEL_EPS override parse as float, I_VALUE as int; RADIUS_MIN keeps
-    # its #ifndef default.
-    np.testing.assert_array_equal(kinds, np.array([1.0, 2.0, 1.0, 1e-7], np.float32))
+    # F_VALUE and the PARALLEL_EPS override parse as float, I_VALUE as int; RADIUS_MIN is the
+    # shared value every program gets from beamviz.numerics.
+    np.testing.assert_array_equal(kinds, np.array([1.0, 2.0, 1.0, RADIUS_MIN], np.float32))
 
 
 # ------------------------------------------------------------------------------------------
