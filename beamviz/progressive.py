@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-RADIUS_MIN = 1e-7  # floor on any radius: kernels ∝ r^-D must not overflow (SmallUPBP's clamp)
+from beamviz.numerics import RADIUS_MIN
 
 
 def radius_at(pass_index: int, r1: float, alpha: float, dimension: int = 1) -> float:
@@ -27,6 +27,17 @@ def radius_at(pass_index: int, r1: float, alpha: float, dimension: int = 1) -> f
     i = pass_index
     log_ratio = math.lgamma(i + alpha) - math.lgamma(1.0 + alpha) - math.lgamma(i + 1.0)
     return max(r1 * math.exp(log_ratio / dimension), RADIUS_MIN)
+
+
+def parallel_radius(radius: float, r1: float) -> float:
+    """Disc radius of the Beam×Beam 2D form that near-parallel Beam×Beam 1D pairs use
+    (estimators/bb1d.py), given the pass's 1D radius r_i = r_1 ρ_i (ρ_i the product above).
+
+    √(r_1 r_i) = r_1 √ρ_i is the r² rule (D = 2) from the same r_1 and α, so that form's
+    variance, ∝ 1/r², also grows only as i^(1-α) and the average converges for every α;
+    never below r_i.
+    """
+    return max(math.sqrt(radius * r1), radius)
 
 
 class RunningAverage:

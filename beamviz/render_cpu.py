@@ -19,6 +19,7 @@ from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.hetero.tracking import march_step
+from beamviz.progressive import parallel_radius
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.rng import STREAM_ESTIMATOR, pass_rng
@@ -116,7 +117,8 @@ class CpuBackend:
         inputs = registry.EstimateInputs(
             cam.position, frame.directions, frame.walk, beams,
             points if points is not None else PointBatch.concatenate([]), p.media, radius,
-            p.settings.kernel, rng, frame.grid_depth)
+            p.settings.kernel, rng, frame.grid_depth,
+            parallel_radius=parallel_radius(radius, p.settings.radius))
         radiance = self.estimator.evaluate(inputs)
         return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
 

@@ -39,6 +39,7 @@ from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
+from beamviz.progressive import parallel_radius
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
@@ -115,8 +116,14 @@ class GpuBackend:
         t2 = clock()
         self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)
         self.target.clear()
-        self.splat_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
-                                cam, radius, jitter, self.near, self.far)
+        if self.beam_pass is not None:
+            self.beam_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
+                                   cam, radius, jitter, self.near, self.far,
+                                   parallel_radius=parallel_radius(radius, p.settings.radius))
+        else:
+            self.point_pass.execute(self.target, self.surface_pass.distance,
+                                    self.camera_textures, cam, radius, jitter, self.near,
+                                    self.far)
         if surface_photons is not None and len(surface_photons):
             self._splat_surface_photons(surface_photons, surface_radius, cam, jitter)
         self.ctx.finish()

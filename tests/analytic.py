@@ -88,3 +88,28 @@ def check_single_scattering_convergence(renderer, g: float) -> None:
     overall = img.mean(axis=(0, 1)) / ref.mean(axis=(0, 1)) - 1.0
     assert np.abs(overall).max() < 0.02, overall
     assert late < 0.6 * early, (early, late)
+
+
+def single_scattering_sunbeam(eye, dirs, t_end, light_dir, irradiance, aperture_center,
+                              aperture_radius, sigma_s, sigma_t, g,
+                              nodes: int = 400) -> np.ndarray:
+    """Medium radiance (N, 3) of single scattering from a directional light through an
+    aperture disk, for rays from an `eye` inside the lit cylinder, in one homogeneous medium:
+    L = ∫ σs f(ω_l·(-ω)) E e^{-σt h(t)} e^{-σt t} dt, h = distance travelled by the light
+    since the disk, over t in [0, t_end] (N,), by Gauss–Legendre. Every ray must stay inside
+    the lit cylinder over that range (checked): t_end is where it crosses the disk's plane,
+    or leaves the medium."""
+    light_dir = np.asarray(light_dir, float) / np.linalg.norm(light_dir)
+    center = np.asarray(aperture_center, float)
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    out = np.zeros((len(dirs), 3))
+    for k, (d, end) in enumerate(zip(dirs, t_end, strict=True)):
+        t = 0.5 * end * (x + 1.0)
+        p = eye + t[:, None] * d
+        h = (p - center) @ light_dir
+        lateral = np.linalg.norm((p - center) - h[:, None] * light_dir, axis=1)
+        assert np.all(lateral < aperture_radius) and np.all(h >= 0), "ray leaves the beam"
+        f = hg(np.dot(light_dir, -d), g)
+        tr = np.exp(-np.outer(h + t, sigma_t))
+        out[k] = 0.5 * end * (w @ (f * tr)) * np.asarray(sigma_s) * np.asarray(irradiance)
+    return out

@@ -8,8 +8,22 @@ sin²θ = 1 - cos²:
 These are the §2.9 cross-product forms rewritten with (a×b)·(c×d) = (a·c)(b·d) - (a·d)(b·c),
 so that every pixel-beam pair costs three dot products (matrix products over the chunk).
     L_m += K_r(u) σs f(ω_b, -ω_c) Φ_b Tr_c(t_b) Tr_b(v_b) / sinθ
-for u < r, 0 < t_b < s (the first visible surface) and 0 < v_b < ℓ_b. Pairs with
-sin²θ < PARALLEL_EPS are rejected (SmallUPBP/gvpm guard, theory.md §6).
+for u < r, 0 < t_b < s (the first visible surface) and 0 < v_b < ℓ_b.
+
+Near-parallel pairs (sin²θ < PARALLEL_EPS, beamviz.numerics) would put 1/sinθ and a division
+by sin²θ into the sum, and dropping them (SmallUPBP's guard) removes all single scattering
+around the axis of a collimated beam seen end-on: the forward peak of a sunbeam. They use the
+Beam×Beam 2D estimate instead (theory.md §2.7: a box disc ⟂ the camera ray, integrated along
+the beam), which the segment lengths keep finite at any angle:
+    L_m += σs f Φ_b / (π r₂²) ∫ Tr_c(t_c(v)) Tr_b(v) dv   over the chord d_c(v) < r₂,
+with r₂ = progressive.parallel_radius (the r² rule from the same r₁ and α) and the chord
+clipped to the beam and to 0 < t_c(v) < s. In the axial coordinate z = v + w0·ω_b, measured
+from the foot P = w0 - (w0·ω_b) ω_b of the eye's perpendicular onto the beam line,
+    d_c(z)² = sin²θ z² - 2 cos (P·ω_c) z + |P × ω_c|²,   t_c(z) = z cos + P·ω_c,
+whose terms are accurate however small sin²θ is. The optical depth is linear along the chord
+inside one medium, so ∫ Tr is exact from its two ends; in a grid medium the density varies
+along the beam, and the chord is integrated by 4-point Gauss–Legendre (numerics.CHORD_*).
+The GPU (shaders/passes/beams.glsl) evaluates the same formulas.
 """
 
 from __future__ import annotations
@@ -18,12 +32,12 @@ import numpy as np
 
 from beamviz.beams import BeamBatch
 from beamviz.hetero.depth_table import DepthTable
+from beamviz.numerics import CHORD_NODES, CHORD_WEIGHTS, PARALLEL_EPS
 from beamviz.scene.prepare import MediaTable
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.phase import hg_eval
 from beamviz.tracing import Walk
 
-PARALLEL_EPS = 1e-5  # reject pairs with |ω_c × ω_b|² below this (shared with the GPU)
 PAIRS_PER_CHUNK = 1 << 21
 
 
@@ -49,7 +63,8 @@ def _camera_optical_depth(walk: Walk, ray: np.ndarray, sigma_t: np.ndarray,
 
 def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: BeamBatch,
                     media: MediaTable, radius: float, kernel: str = "box",
-                    grid_depth: DepthTable | None = None) -> np.ndarray:
+                    grid_depth: DepthTable | None = None, *,
+                    parallel_radius: float | None = None) -> np.ndarray:
     """Medium radiance (R, 3) along R camera rays from `eye` against every beam.
 
     Parameters
@@ -59,6 +74,8 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
     walk : the rays' media and first visible surface (`beamviz.tracing.walk`).
     beams : the pass's beams; their power is already divided by the pass's path count.
     radius : global beam radius of this pass, m.
+    parallel_radius : disc radius of the near-parallel pairs' 2D form, m (default `radius`;
+        the renderer passes `progressive.parallel_radius`).
     grid_depth : the rays' ray-marched optical depth through grid media (required when any
         medium is a grid). Beams in grid media are short (delta tracking), so their Tr_b/pdf
         is 1, and σs is taken at the blur point from the density.
@@ -71,6 +88,7 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
     w0 = beams["origin"] - eye
     b_dot = np.einsum("bc,bc->b", w0, omega_b)
     m = np.cross(omega_b, w0)
+    foot = w0 - b_dot[:, None] * omega_b  # P: foot of the eye's perpendicular, eye-relative
     medium = beams["medium"]
     flux = beams["power"] * media.sigma_s[medium]  # Φ_b σs (× density at the blur point)
     grid_beam = media.heterogeneous[medium]
@@ -83,7 +101,12 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
         c = wc @ m.T
         sin2 = 1.0 - cos * cos
         # u < r  <=>  c² < r² sin²θ; together with the parallel guard this culls most pairs.
-        ray, beam = np.nonzero((c * c < r2 * sin2) & (sin2 >= PARALLEL_EPS))
+        near = sin2 < PARALLEL_EPS
+        if near.any():
+            ray, beam = np.nonzero(near)
+            _near_parallel(out, eye, wc[ray], ray + start, beam, cos[ray, beam], sin2[ray, beam],
+                           beams, foot, walk, media, parallel_radius or radius, grid_depth)
+        ray, beam = np.nonzero((c * c < r2 * sin2) & ~near)
         if len(ray) == 0:
             continue
         cos, sin2, c = cos[ray, beam], sin2[ray, beam], c[ray, beam]
@@ -99,10 +122,7 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
         one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
         weight = kernel_1d(np.abs(c) / sin, radius, kernel) * hg_eval(one_minus,
                                                                       media.g[medium[beam]]) / sin
-        tau = _camera_optical_depth(walk, ray, media.sigma_t_uniform, t_b)
-        tau += v_b[:, None] * sigma_t_beam[beam]
-        if grid_depth is not None:
-            tau += grid_depth.at(ray, t_b)[:, None]
+        tau = _optical_depth(walk, media, grid_depth, ray, t_b, v_b, sigma_t_beam[beam])
         scale = flux[beam]
         sel = np.flatnonzero(grid_beam[beam])
         if len(sel):
@@ -110,6 +130,91 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
             scale[sel] *= media.grid_density(medium[beam[sel]], blur_point)[:, None]
         with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
             contrib = weight[:, None] * exp_neg(tau) * scale
-        for ch in range(3):
-            out[:, ch] += np.bincount(ray, weights=contrib[:, ch], minlength=n_rays)
+        _accumulate(out, ray, contrib)
     return out
+
+
+def _accumulate(out: np.ndarray, ray: np.ndarray, contrib: np.ndarray) -> None:
+    for ch in range(3):
+        out[:, ch] += np.bincount(ray, weights=contrib[:, ch], minlength=len(out))
+
+
+def _optical_depth(walk: Walk, media: MediaTable, grid_depth: DepthTable | None,
+                   ray: np.ndarray, t: np.ndarray, v: np.ndarray,
+                   sigma_t_beam: np.ndarray) -> np.ndarray:
+    """Optical depth (P, 3) of both legs: the camera ray to t (every medium it crosses, grid
+    media from the ray-marched table) plus the beam to v (zero σt for short grid beams)."""
+    tau = _camera_optical_depth(walk, ray, media.sigma_t_uniform, t)
+    tau += v[:, None] * sigma_t_beam
+    if grid_depth is not None:
+        tau += grid_depth.at(ray, t)[:, None]
+    return tau
+
+
+def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
+                   beam: np.ndarray, cos: np.ndarray, sin2: np.ndarray, beams: BeamBatch,
+                   foot: np.ndarray, walk: Walk, media: MediaTable, radius: float,
+                   grid_depth: DepthTable | None) -> None:
+    """Add the Beam×Beam 2D estimate (module docstring) of near-parallel pairs to `out`."""
+    b_dot = np.einsum("pc,pc->p", beams["origin"][beam] - eye, beams["direction"][beam])
+    p = foot[beam]
+    pc = np.einsum("pc,pc->p", p, wc)
+    dist2 = np.einsum("pc,pc->p", np.cross(p, wc), np.cross(p, wc))
+    z0, z1 = _chord(sin2, -cos * pc, dist2 - radius * radius)
+    length = beams["length"][beam]
+    z0, z1 = np.maximum(z0, b_dot), np.minimum(z1, b_dot + length)
+    # Inside the camera ray: t_c(z) = z cos + P·ω_c in (0, s), with |cos| ≈ 1 here.
+    with np.errstate(invalid="ignore"):  # inf - P·ω_c where the ray meets no surface
+        za, zb = -pc / cos, (walk.end_t[ray] - pc) / cos
+    z0, z1 = np.maximum(z0, np.minimum(za, zb)), np.minimum(z1, np.maximum(za, zb))
+    keep = z1 > z0
+    if not keep.any():
+        return
+    ray, beam, cos, sin2, pc, z0, z1, b_dot, p = (
+        x[keep] for x in (ray, beam, cos, sin2, pc, z0, z1, b_dot, p))
+    medium = beams["medium"][beam]
+    sigma_t_beam = media.sigma_t_uniform[medium]
+    one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
+    weight = hg_eval(one_minus, media.g[medium]) / (np.pi * radius * radius)
+    span = z1 - z0
+    chord = np.zeros((len(ray), 3))
+    grid = media.heterogeneous[medium]
+    flat = np.flatnonzero(~grid)
+    if len(flat):  # τ is linear along the chord: ∫ e^-τ = span e^-min τ (1 - e^-|Δτ|)/|Δτ|
+        ends = [_optical_depth(walk, media, grid_depth, ray[flat], z * cos[flat] + pc[flat],
+                               z - b_dot[flat], sigma_t_beam[flat]) for z in (z0[flat], z1[flat])]
+        rise = np.abs(ends[1] - ends[0])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(rise > 1e-12, -np.expm1(-rise) / rise, 1.0 - 0.5 * rise)
+        chord[flat] = span[flat, None] * exp_neg(np.minimum(*ends)) * ratio
+    for k in np.flatnonzero(grid):  # density varies along the beam: Gauss–Legendre
+        z = 0.5 * (z0[k] + z1[k]) + 0.5 * span[k] * CHORD_NODES
+        rays = np.full(len(z), ray[k])
+        tau = _optical_depth(walk, media, grid_depth, rays, z * cos[k] + pc[k], z - b_dot[k],
+                             np.broadcast_to(sigma_t_beam[k], (len(z), 3)))
+        density = media.grid_density(np.full(len(z), medium[k]),
+                                     eye + p[k] + z[:, None] * beams["direction"][beam[k]])
+        chord[k] = 0.5 * span[k] * (CHORD_WEIGHTS * density) @ exp_neg(tau)
+    with np.errstate(under="ignore"):
+        contrib = weight[:, None] * beams["power"][beam] * media.sigma_s[medium] * chord
+    _accumulate(out, ray, contrib)
+
+
+def _chord(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The interval (z0, z1) where a z² + 2 b z + c < 0 (a ≥ 0, possibly 0), empty as z1 ≤ z0.
+
+    Roots in the cancellation-free form q = -(b + sign(b) √(b² - ac)): c/q and q/a, the
+    second one at ±∞ when a = 0 (a line); q = 0 leaves c < 0 everywhere or nowhere.
+    """
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    q = -(b + np.where(b >= 0, root, -root))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        near_root = c / q
+        far_root = np.where(a > 0, q / a, np.copysign(np.inf, q))
+    z0, z1 = np.minimum(near_root, far_root), np.maximum(near_root, far_root)
+    whole = q == 0
+    z0 = np.where(whole, np.where(c < 0, -np.inf, 0.0), z0)
+    z1 = np.where(whole, np.where(c < 0, np.inf, 0.0), z1)
+    empty = (disc < 0) & (a > 0)
+    return np.where(empty, 0.0, z0), np.where(empty, 0.0, z1)

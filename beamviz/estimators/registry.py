@@ -24,7 +24,8 @@ class EstimateInputs:
     first visible surfaces; beams / points : the pass's photon data; radius : the pass's
     global radius (already reduced by the estimator's own rule); kernel : "box" or
     "epanechnikov"; rng : a generator private to this pass's camera side (ray marching
-    offsets, distance samples).
+    offsets, distance samples); parallel_radius : the disc radius of Beam×Beam 1D's
+    near-parallel pairs (`progressive.parallel_radius`; None: `radius`).
     """
 
     eye: np.ndarray
@@ -37,6 +38,7 @@ class EstimateInputs:
     kernel: str
     rng: np.random.Generator
     grid_depth: DepthTable | None = None  # ray-marched optical depth through grid media
+    parallel_radius: float | None = None
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,7 @@ class Estimator:
 
 def _bb1d(x: EstimateInputs) -> np.ndarray:
     return bb1d.medium_radiance(x.eye, x.directions, x.walk, x.beams, x.media, x.radius,
-                                x.kernel, x.grid_depth)
+                                x.kernel, x.grid_depth, parallel_radius=x.parallel_radius)
 
 
 def _require_homogeneous(name: str, media: MediaTable) -> None:

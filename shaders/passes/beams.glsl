@@ -8,7 +8,15 @@
 // within r of the beam segment gets a fragment. Each fragment then rebuilds its pixel ray and
 // evaluates the exact estimator (theory.md 2.9):
 //   K_r(u) sigma_s f(w_b, -w_c) Phi Tr_c(t_b) Tr_b(v_b) / sin(theta)
-// for u < r, 0 < t_b < s (the first visible surface), 0 < v_b < length.
+// for u < r, 0 < t_b < s (the first visible surface), 0 < v_b < length. The closest-point
+// parameter comes from the float64-made m as t_b = -(m . n) / |n|^2 (n = w_c x w_b), then
+// v_b = t_b cos - b: near parallel this has about 1000x less float32 error than
+// (a - b cos) / sin^2, whose two terms cancel.
+// Pairs with sin^2(theta) < PARALLEL_EPS use the Beam x Beam 2D form instead (see
+// near_parallel_radiance and beamviz/estimators/bb1d.py, which evaluates the same formulas),
+// with the disc radius u_parallel_radius. Those rays are not inside the billboards in general
+// (a ray nearly parallel to the beam meets the billboard's plane far beyond the segment), so
+// they are covered by a second draw: a square around each candidate beam's vanishing point.
 //
 // Inputs (per instance; see beamviz/gpu/layouts.py BEAM_INSTANCE_DTYPE):
 //   in_start   beam start minus eye [m]           in_dir     unit direction
@@ -35,6 +43,10 @@
 // Eye closer to the beam axis than this many radii: no billboard covers the beam, so the
 // instance becomes a full-screen quad (theory.md 4.3 fallback).
 #define EYE_INSIDE_FACTOR 1.01
+// The two draws of the pass (u_cover): the billboards, whose fragments evaluate the 1D
+// estimate, and the squares around the beams' vanishing points, whose fragments evaluate the
+// near-parallel pairs' 2D form. Each fragment rejects the other kind, so none counts twice.
+// COVER_BILLBOARD and COVER_NEAR_PARALLEL are defines from beamviz/gpu/passes/beams.py.
 
 #if defined VERTEX_SHADER
 
@@ -50,7 +62,9 @@ layout(location = 8) in float in_grid;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;
+uniform float u_parallel_radius;  // disc radius of near-parallel pairs (>= u_radius)
 uniform float u_pixel_angle;    // pixel footprint per metre of depth: 2 tan(fov/2) / height
+uniform int u_cover;            // COVER_BILLBOARD or COVER_NEAR_PARALLEL
 
 flat out vec3 v_dir;
 flat out float v_length;
@@ -75,9 +89,29 @@ void main() {
 
     int corner = gl_VertexID & 3;
     float side = (corner & 1) == 0 ? -1.0 : 1.0;
+    float lift = (corner & 2) == 0 ? -1.0 : 1.0;
     float dist_to_line = length(in_m);  // |w_b x (start - eye)| = D
+    if (u_cover == COVER_NEAR_PARALLEL) {
+        // Near-parallel rays are those within theta_0 (sin^2 theta_0 = PARALLEL_EPS) of the
+        // axis, i.e. the pixels around the beam's vanishing point in front of the eye: a
+        // square of directions (points at infinity, w = 0 in) around it. Such a ray comes
+        // within u_parallel_radius of a beam point p only if D < |p| sin(theta_0) +
+        // u_parallel_radius; every other beam gets a zero-area quad.
+        float farthest = max(length(in_start), length(in_start + in_length * in_dir));
+        float sin0 = sqrt(PARALLEL_EPS);
+        bool candidate = dist_to_line < EYE_INSIDE_FACTOR * (farthest * sin0 + u_parallel_radius);
+        vec3 axis = dot(in_dir, u_forward) >= 0.0 ? in_dir : -in_dir;
+        vec3 e1, e2;
+        orthonormal_basis(axis, e1, e2);
+        float spread = candidate ? EYE_INSIDE_FACTOR * sin0 / sqrt(1.0 - PARALLEL_EPS)
+                                   + GUARD_PIXELS * u_pixel_angle
+                                 : 0.0;
+        vec4 clip = u_camera_to_clip * vec4(axis + spread * (side * e1 + lift * e2), 0.0);
+        gl_Position = vec4(clip.xy, 0.0, clip.w);
+        return;
+    }
     if (dist_to_line <= u_radius * EYE_INSIDE_FACTOR) {
-        gl_Position = vec4(side, (corner & 2) == 0 ? -1.0 : 1.0, 0.0, 1.0);
+        gl_Position = vec4(side, lift, 0.0, 1.0);
         return;
     }
     vec3 foot = in_start - in_b * in_dir;  // closest point of the line to the eye
@@ -101,6 +135,8 @@ void main() {
 #elif defined FRAGMENT_SHADER
 
 uniform float u_radius;
+uniform float u_parallel_radius;
+uniform int u_cover;
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
 
 flat in vec3 v_dir;
@@ -121,6 +157,101 @@ uniform vec3 u_grid_size;       // grid box extent [m]
 
 out vec4 out_radiance;
 
+// The image position (0..1 from the left and from the top) of this fragment's pixel ray, for
+// the deep shadow map.
+vec2 image_position() {
+    return vec2(gl_FragCoord.x + u_jitter.x, u_size.y - gl_FragCoord.y + u_jitter.y) / u_size;
+}
+
+// Optical depth of both legs: the camera ray to t (every medium, grids from the deep shadow
+// map) plus the beam to v (zero sigma_t for short beams in grids).
+vec3 leg_optical_depth(ivec2 texel, float t, float v) {
+    vec3 tau = camera_optical_depth(texel, t) + v_sigma_t * v;
+#ifdef GRID_MEDIA
+    tau += vec3(grid_optical_depth(image_position(), t));
+#endif
+    return tau;
+}
+
+// sigma_s scale at the eye-relative beam point p: the grid density for short grid beams.
+float density_at(vec3 p) {
+#ifdef GRID_MEDIA
+    if (v_grid > 0.5) {
+        vec3 uvw = (p - u_grid_min) / u_grid_size;
+        bool inside = all(greaterThanEqual(uvw, vec3(0.0))) && all(lessThanEqual(uvw, vec3(1.0)));
+        return inside ? texture(u_density, uvw).r : 0.0;
+    }
+#endif
+    return 1.0;
+}
+
+// Beam x Beam 2D (theory.md 2.7) of a near-parallel pair: a box disc of radius R =
+// u_parallel_radius perpendicular to the camera ray, integrated along the beam over the chord
+// where the beam point is within R of the camera line, the beam's segment and 0 < t < s.
+// In the axial coordinate z = v + b from the foot P of the eye's perpendicular onto the beam
+// line (P = -(w_b x m), float64-made), d(z)^2 = sin^2 z^2 - 2 cos (P.w_c) z + |P x w_c|^2 and
+// t(z) = z cos + P.w_c, with no cancellation however small sin^2 is. Returns the radiance
+// without the phase function, or a negative value where the chord is empty.
+vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 texel) {
+    vec3 foot = -cross(v_dir, v_m);
+    float pc = dot(foot, w_c);
+    vec3 offset = cross(foot, w_c);
+    // d(z)^2 < R^2  <=>  a z^2 + 2 b z + c < 0, roots c/q and q/a (q cancellation-free).
+    float a = sin2;
+    float b = -cos_cb * pc;
+    float c = dot(offset, offset) - sqr(u_parallel_radius);
+    float disc = b * b - a * c;
+    float beam_lo = v_start_axial;
+    float beam_hi = v_start_axial + v_length;
+    float q = -(b + (b >= 0.0 ? 1.0 : -1.0) * safe_sqrt(disc));
+    float z0, z1;
+    if (a > 0.0 && disc < 0.0) {
+        return vec3(-1.0);
+    } else if (q == 0.0) {
+        if (c >= 0.0) {
+            return vec3(-1.0);
+        }
+        z0 = beam_lo;
+        z1 = beam_hi;
+    } else {
+        float near_root = c / q;
+        float far_root = a > 0.0 ? q / a : (q > 0.0 ? beam_hi : beam_lo);
+        z0 = max(min(near_root, far_root), beam_lo);
+        z1 = min(max(near_root, far_root), beam_hi);
+    }
+    float za = -pc / cos_cb;
+    float zb = (s - pc) / cos_cb;
+    z0 = max(z0, min(za, zb));
+    z1 = min(z1, max(za, zb));
+    if (!(z1 > z0)) {
+        return vec3(-1.0);
+    }
+    float span = z1 - z0;
+    vec3 chord;
+    if (v_grid > 0.5) {
+        // The density varies along the beam: 4-point Gauss-Legendre (numerics.CHORD_*).
+        float mid = 0.5 * (z0 + z1);
+        float half_span = 0.5 * span;
+        vec4 x = vec4(-CHORD_NODE_OUTER, -CHORD_NODE_INNER, CHORD_NODE_INNER, CHORD_NODE_OUTER);
+        vec4 w = vec4(CHORD_WEIGHT_OUTER, CHORD_WEIGHT_INNER, CHORD_WEIGHT_INNER,
+                      CHORD_WEIGHT_OUTER);
+        chord = vec3(0.0);
+        for (int k = 0; k < 4; ++k) {
+            float z = mid + half_span * x[k];
+            vec3 tau = leg_optical_depth(texel, z * cos_cb + pc, z - v_start_axial);
+            chord += w[k] * density_at(foot + z * v_dir) * exp_neg(tau);
+        }
+        chord *= half_span;
+    } else {
+        // One medium along the chord: tau is linear, so the integral of exp(-tau) is exact
+        // from the two ends, taken from the end where exp(-tau) is largest.
+        vec3 tau0 = leg_optical_depth(texel, z0 * cos_cb + pc, z0 - v_start_axial);
+        vec3 tau1 = leg_optical_depth(texel, z1 * cos_cb + pc, z1 - v_start_axial);
+        chord = exp_neg(min(tau0, tau1)) * expm1_neg_over(abs(tau1 - tau0) / span, span);
+    }
+    return v_flux * chord / (PI * sqr(u_parallel_radius));
+}
+
 void main() {
 #ifdef PLAIN_FILL
     out_radiance = vec4(1e-6);
@@ -131,42 +262,40 @@ void main() {
 
     vec3 n = cross(w_c, v_dir);
     float sin2 = dot(n, n);  // from the cross product: accurate when nearly parallel
-    if (sin2 < PARALLEL_EPS) {
-        discard;
-    }
-    float c = dot(w_c, v_m);
-    if (c * c >= u_radius * u_radius * sin2) {
-        discard;
-    }
     float cos_cb = dot(w_c, v_dir);
-    float a = dot(w_c, v_w0);
-    float t_closest = (a - v_start_axial * cos_cb) / sin2;  // t_b of theory.md 2.9
-    float v_closest = (a * cos_cb - v_start_axial) / sin2;  // v_b
-    float s = texelFetch(u_surface_distance, texel, 0).r;
-    if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
-        discard;
+    vec3 radiance;
+    if ((sin2 < PARALLEL_EPS) != (u_cover == COVER_NEAR_PARALLEL)) {
+        discard;  // the other draw's fragment
     }
-    float sin_theta = sqrt(sin2);
-    float u = abs(c) / sin_theta;
+    if (sin2 < PARALLEL_EPS) {
+        float s = texelFetch(u_surface_distance, texel, 0).r;
+        radiance = near_parallel_radiance(w_c, sin2, cos_cb, s, texel);
+        if (radiance.x < 0.0) {
+            discard;
+        }
+    } else {
+        float c = dot(w_c, v_m);
+        if (c * c >= u_radius * u_radius * sin2) {
+            discard;
+        }
+        float t_closest = -dot(v_m, n) / sin2;          // t_b of theory.md 2.9
+        float v_closest = t_closest * cos_cb - v_start_axial;  // v_b
+        float s = texelFetch(u_surface_distance, texel, 0).r;
+        if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
+            discard;
+        }
+        float sin_theta = sqrt(sin2);
+        float u = abs(c) / sin_theta;
 #ifdef KERNEL_EPANECHNIKOV
-    float kernel = 0.75 * (1.0 - sqr(u / u_radius)) / u_radius;
+        float kernel = 0.75 * (1.0 - sqr(u / u_radius)) / u_radius;
 #else
-    float kernel = 0.5 / u_radius;
+        float kernel = 0.5 / u_radius;
 #endif
-    float phase = hg_phase_dirs(v_dir, -w_c, v_g);
-    vec3 tau = camera_optical_depth(texel, t_closest) + v_sigma_t * v_closest;
-    vec3 flux = v_flux;
-#ifdef GRID_MEDIA
-    vec2 image = vec2(gl_FragCoord.x + u_jitter.x, u_size.y - gl_FragCoord.y + u_jitter.y)
-                 / u_size;
-    tau += vec3(grid_optical_depth(image, t_closest));
-    if (v_grid > 0.5) {  // sigma_s at the blur point
-        vec3 uvw = (v_w0 + v_closest * v_dir - u_grid_min) / u_grid_size;
-        bool inside = all(greaterThanEqual(uvw, vec3(0.0))) && all(lessThanEqual(uvw, vec3(1.0)));
-        flux *= inside ? texture(u_density, uvw).r : 0.0;
+        vec3 tau = leg_optical_depth(texel, t_closest, v_closest);
+        radiance = kernel / sin_theta * v_flux * density_at(v_w0 + v_closest * v_dir)
+                   * exp_neg(tau);
     }
-#endif
-    vec3 radiance = kernel * phase / sin_theta * flux * exp_neg(tau);
+    radiance *= hg_phase_dirs(v_dir, -w_c, v_g);
     if (any(isnan(radiance)) || any(isinf(radiance))) {
         discard;  // firewall: never blend a non-finite value into the estimate
     }

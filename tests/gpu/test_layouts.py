@@ -11,11 +11,12 @@ from beamviz.gpu.layouts import (
     POINT_INSTANCE_ATTRIBUTES,
     POINT_INSTANCE_DTYPE,
 )
+from beamviz.gpu.passes.beams import COVER_DEFINES
 from beamviz.gpu.shaders import ShaderLibrary
 
 LAYOUTS = {
     "beams": (BEAM_INSTANCE_DTYPE, BEAM_INSTANCE_ATTRIBUTES, "passes/beams.glsl",
-              {"GRID_MEDIA": None}),
+              {**COVER_DEFINES, "GRID_MEDIA": None}),
     "points": (POINT_INSTANCE_DTYPE, POINT_INSTANCE_ATTRIBUTES, "passes/points.glsl", {}),
 }
 

@@ -11,9 +11,10 @@ from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
-from beamviz.progressive import RADIUS_MIN
 
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
+COVER_BILLBOARD, COVER_NEAR_PARALLEL = 0, 1  # the pass's two draws (passes/beams.glsl)
+COVER_DEFINES = {"COVER_BILLBOARD": COVER_BILLBOARD, "COVER_NEAR_PARALLEL": COVER_NEAR_PARALLEL}
 
 
 class BeamSplatPass(SplatPass):
@@ -25,29 +26,38 @@ class BeamSplatPass(SplatPass):
         `grid` compiles the grid-medium variant (density and deep shadow map reads)."""
         self.ctx = ctx
         self.grid = grid
-        defines: dict = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        defines: dict = dict(COVER_DEFINES)
+        if kernel == "epanechnikov":
+            defines["KERNEL_EPANECHNIKOV"] = None
         if grid is not None:
             defines["GRID_MEDIA"] = None
         if plain_fill:
             defines["PLAIN_FILL"] = None
-        defines["RADIUS_MIN"] = RADIUS_MIN
         self.program = shaders.program(ctx, "passes/beams.glsl", defines)
         self.instances = InstanceBuffer(ctx, self.program, BEAM_INSTANCE_DTYPE,
                                         beam_vertex_content)
 
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
-                jitter: tuple[float, float], near: float, far: float) -> None:
+                jitter: tuple[float, float], near: float, far: float, *,
+                parallel_radius: float | None = None) -> None:
         """Splat the uploaded beams into `target`, occluded by `surface_distance` (R32F,
-        distance along each pixel ray to the first visible surface)."""
+        distance along each pixel ray to the first visible surface); near-parallel pairs
+        use discs of `parallel_radius` (default `radius`; beamviz.estimators.bb1d)."""
         uniforms: dict[str, object] = {"u_surface_distance": SURFACE_UNIT,
-                                       "u_camera_depth": DEPTH_UNIT}
+                                       "u_camera_depth": DEPTH_UNIT,
+                                       "u_parallel_radius": max(parallel_radius or radius,
+                                                                radius)}
         if self.grid is not None:
             uniforms.update(self.grid.uniforms(camera.position), u_density=DENSITY_UNIT,
                             u_grid_depth=GRID_DEPTH_UNIT)
             self.grid.bind(DENSITY_UNIT, GRID_DEPTH_UNIT)
         surface_distance.use(SURFACE_UNIT)
         camera_textures.bind_depth(DEPTH_UNIT)
-        self.instances.splat(target, camera, jitter, near, far, radius=radius,
-                             layers=camera_textures.layers, uniforms=uniforms)
+        # Billboards (the 1D estimate), then the vanishing-point squares of the near-parallel
+        # pairs (passes/beams.glsl COVER_*).
+        for cover in (COVER_BILLBOARD, COVER_NEAR_PARALLEL):
+            self.instances.splat(target, camera, jitter, near, far, radius=radius,
+                                 layers=camera_textures.layers,
+                                 uniforms={**uniforms, "u_cover": cover})
 
