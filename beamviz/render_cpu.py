@@ -21,7 +21,7 @@ from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.hetero.tracking import march_step
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
-from beamviz.shoot.rng import STREAM_ESTIMATOR, pass_rng
+from beamviz.shoot.rng import STREAM_ESTIMATOR, STREAM_SHADOW_RAYS, pass_rng
 from beamviz.tracing import Walk, walk
 
 
@@ -44,13 +44,15 @@ class CameraFrame:
 
 def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
                  shade_surfaces: bool = True, march_offset: float = 0.5,
+                 shadow_offset: float = 0.5,
                  camera: PinholeCamera | None = None,
                  surface_photons: SurfacePhotonBatch | None = None,
                  surface_radius: float = 0.0) -> CameraFrame:
     """Trace the pixel rays of a pass (from `camera`, default the scene's): media, first
     surfaces, the ray-marched optical depth of grid media (samples shifted by `march_offset`
-    of a step), and (unless another stage shades them) direct surface light plus the
-    indirect light of `surface_photons` gathered with radius `surface_radius`."""
+    of a step), and (unless another stage shades them) direct surface light (its shadow
+    rays marched through grid media with phase `shadow_offset`) plus the indirect light of
+    `surface_photons` gathered with radius `surface_radius`."""
     cam = prepared.camera if camera is None else camera
     media = prepared.media
     directions = cam.pixel_directions(jitter)
@@ -66,7 +68,8 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
         return CameraFrame(directions, w, np.zeros_like(directions), grid_depth)
     frame = CameraFrame(directions, w, np.zeros_like(directions), grid_depth)
     points = _visible_points(cam, frame)
-    surface = direct_radiance(prepared, points, w.end_triangle, directions)
+    surface = direct_radiance(prepared, points, w.end_triangle, directions,
+                              march_offset=shadow_offset)
     if surface_photons is not None and len(surface_photons):
         surface += photon_radiance(prepared, points, w.end_triangle, directions,
                                    surface_photons, surface_radius, prepared.settings.kernel)
@@ -111,7 +114,9 @@ class CpuBackend:
         p = self.prepared
         cam = p.camera if camera is None else camera
         rng = pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR)
+        shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
         frame = trace_camera(p, jitter, march_offset=float(rng.random()), camera=cam,
+                             shadow_offset=shadow_offset,
                              surface_photons=surface_photons, surface_radius=surface_radius)
         inputs = registry.EstimateInputs(
             cam.position, frame.directions, frame.walk, beams,

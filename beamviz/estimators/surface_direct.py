@@ -18,11 +18,14 @@ from beamviz.tracing import walk
 
 
 def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle: np.ndarray,
-                    view_dir: np.ndarray) -> np.ndarray:
+                    view_dir: np.ndarray, *, march_offset: float = 0.5) -> np.ndarray:
     """Outgoing radiance (N, 3) towards the camera at camera-ray hits.
 
     hit_point : (N, 3); hit_triangle : (N,) (MISS for none); view_dir : (N, 3) camera ray
     directions (towards the surface).
+    march_offset : phase in [0, 1) of a step of the shadow rays' march through grid media.
+        A fixed phase is a quadrature bias that no number of passes removes; the progressive
+        renderer draws it per pass (STREAM_SHADOW_RAYS), so the average is unbiased in τ.
     """
     n = len(hit_point)
     out = np.zeros((n, 3))
@@ -73,7 +76,8 @@ def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle
         if prepared.media.heterogeneous.any():
             tau += march_optical_depth(prepared.media, origin[k], to_light[k],
                                        np.zeros(len(k)), shadow.end_t,
-                                       step=march_step(prepared.media))[:, None]
+                                       step=march_step(prepared.media),
+                                       offset=march_offset)[:, None]
         with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
             contrib = (intensity[None, :] * (cos[k] * falloff[k])[:, None] * exp_neg(tau)
                        * visible[:, None])
