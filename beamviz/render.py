@@ -169,6 +169,8 @@ class Renderer:
         c.values["Deep shadow maps/built"] = getattr(self.backend, "shadow_maps_built", 0)
         c.add("Surface photons/stored", len(shot.surface_photons))
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
+        for name, count in shot.counters.items():
+            c.add(name, count)
         c.add("Time/shoot s", shoot_seconds)
         c.add(f"Time/{self.backend.name} s", t2 - t1)
         self.last_radius = radius

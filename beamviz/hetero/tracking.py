@@ -11,32 +11,53 @@ from __future__ import annotations
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.media import box_span
 
 MAX_TENTATIVE = 100_000  # tentative collisions per path before giving up (never reached
 #                          unless the majorant is far above the density everywhere)
 
 
 def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
-                directions: np.ndarray, tmax: np.ndarray, rng: np.random.Generator
-                ) -> np.ndarray:
-    """Collision distances (N,) in grid media, inf where the path reaches tmax first."""
+                directions: np.ndarray, tmax: np.ndarray, rng: np.random.Generator,
+                tally: dict[str, int] | None = None) -> np.ndarray:
+    """Collision distances (N,) in grid media, inf where the path reaches tmax first.
+
+    Tracking runs only where the ray is inside its medium's grid box: the density is zero
+    outside it, so no tentative collision there could be accepted. This also ends at once a
+    path whose medium id is stale (it left the box through a crack in the geometry, and
+    `tmax` may be inf), which would otherwise draw MAX_TENTATIVE rejected collisions.
+
+    tally : if given, gets "tentative" (tentative collisions drawn), "rounds" (iterations
+    of the loop, the longest path's count) and "outside" (paths with none of their box
+    ahead) added.
+    """
     n = len(origins)
     out = np.full(n, np.inf)
     majorant = media.majorant[medium]
-    t = np.zeros(n)
-    active = np.flatnonzero(majorant > 0)
+    near, far = box_span(media.grid_min[medium], media.grid_max[medium], origins, directions)
+    t = np.maximum(near, 0.0)  # zero density before the box: skipping it changes nothing
+    end = np.minimum(tmax, far)
+    ahead = end > t
+    active = np.flatnonzero((majorant > 0) & ahead)
+    rounds = tentative = 0
     for _ in range(MAX_TENTATIVE):
         if len(active) == 0:
             break
+        rounds += 1
+        tentative += len(active)
         u = rng.random((len(active), 2))
         t[active] += -np.log1p(-u[:, 0]) / majorant[active]
-        inside = t[active] < tmax[active]
+        inside = t[active] < end[active]
         active, u = active[inside], u[inside]
         points = origins[active] + directions[active] * t[active, None]
         sigma_t = media.sigma_t[medium[active], 0] * media.grid_density(medium[active], points)
         accept = u[:, 1] * majorant[active] < sigma_t
         out[active[accept]] = t[active[accept]]
         active = active[~accept]
+    if tally is not None:
+        tally["tentative"] = tally.get("tentative", 0) + tentative
+        tally["rounds"] = max(tally.get("rounds", 0), rounds)
+        tally["outside"] = tally.get("outside", 0) + int((~ahead).sum())
     return out
 
 

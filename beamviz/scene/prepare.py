@@ -49,6 +49,9 @@ class MediaTable:
     grids : per medium, the (nx, ny, nz) float32 density grid (None for homogeneous media).
     grid_min, grid_max : (M, 3) world box of each grid (zeros for homogeneous media).
     majorant : (M,) max σt inside each medium (σt · max density for grids), 1/m.
+    bound_min, bound_max : (M, 3) a world box holding all of each medium: its box, or the
+        bounding box of the shapes it fills. A light path past it has left the medium
+        through a crack in the geometry, whatever its medium id says (shoot/shooter.py).
     """
 
     sigma_a: np.ndarray
@@ -63,6 +66,8 @@ class MediaTable:
     grid_min: np.ndarray
     grid_max: np.ndarray
     majorant: np.ndarray
+    bound_min: np.ndarray
+    bound_max: np.ndarray
 
     @property
     def count(self) -> int:
@@ -244,7 +249,25 @@ def _media_table(scene: m.Scene) -> MediaTable:
         heterogeneous=np.array([g is not None for g in grids], bool),
         grids=grids, grid_min=box_min, grid_max=box_max,
         majorant=(st.max(axis=1) if len(st) else np.zeros(0)) * peak,
+        bound_min=np.array([md.box.min if md.box is not None else (np.inf,) * 3
+                            for md in scene.media], float).reshape(-1, 3),
+        bound_max=np.array([md.box.max if md.box is not None else (-np.inf,) * 3
+                            for md in scene.media], float).reshape(-1, 3),
     )
+
+
+def _shape_bounds(media: MediaTable, surfaces: SurfaceTable, triangles: np.ndarray,
+                  tri_surface: np.ndarray) -> MediaTable:
+    """`media` with the bounds of each shape-filled medium: the box around the triangles
+    of the shapes it fills (box media keep their box)."""
+    lo, hi = media.bound_min.copy(), media.bound_max.copy()
+    for i in range(media.count):
+        fills = (surfaces.back_medium == i) & (surfaces.box_of == VACUUM)
+        corners = triangles[fills[tri_surface]].reshape(-1, 3) if len(triangles) else None
+        if corners is not None and len(corners):
+            lo[i] = np.minimum(lo[i], corners.min(axis=0))
+            hi[i] = np.maximum(hi[i], corners.max(axis=0))
+    return replace(media, bound_min=lo, bound_max=hi)
 
 
 def _containing_box_medium(scene: m.Scene, point: np.ndarray) -> int:
@@ -330,6 +353,7 @@ def prepare(scene: m.Scene) -> PreparedScene:
         back_medium=np.array(col[4], int), labels=tuple(col[5]),
         box_of=np.array(col[6], int),
     )
+    media = _shape_bounds(media, surfaces, triangles, tri_surface)
     camera = PinholeCamera.from_scene(scene.camera, scene.film)
     lights = _light_table(scene)
 

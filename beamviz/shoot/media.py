@@ -57,3 +57,29 @@ def pass_through_weight(sigma_t: np.ndarray, grey: np.ndarray, d: np.ndarray) ->
     with np.errstate(divide="ignore"):
         chroma = 1.0 / _mean_relative_exp(sigma_t, d, ones)
     return np.where(grey[:, None], 1.0, np.nan_to_num(chroma, posinf=0.0))
+
+
+def box_span(box_min: np.ndarray, box_max: np.ndarray, origins: np.ndarray,
+             directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t_in, t_out) (N,): the distances along rays (N, 3) between which they are inside
+    boxes (N, 3) (slab test; t_in ≤ 0 for an origin inside, t_out < max(t_in, 0) for a ray
+    that misses the box or has left it)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (box_min - origins) / directions
+        t2 = (box_max - origins) / directions
+    # A ray parallel to a slab gives ±inf inside it and nan on its plane; nan counts as
+    # inside (the slab does not limit the ray), so it is dropped by nanmax/nanmin.
+    near = np.minimum(t1, t2)
+    far = np.maximum(t1, t2)
+    near = np.where(np.isnan(near), -np.inf, near).max(axis=1)
+    far = np.where(np.isnan(far), np.inf, far).min(axis=1)
+    return near, far
+
+
+def box_exit(box_min: np.ndarray, box_max: np.ndarray, origins: np.ndarray,
+             directions: np.ndarray, slack: float = 0.0) -> np.ndarray:
+    """Distance (N,) at which rays from inside their boxes (N, 3), grown by `slack` on
+    every side, leave them; 0 for an origin outside its box (it is not in there now, even
+    if the ray would enter it later)."""
+    near, far = box_span(box_min - slack, box_max + slack, origins, directions)
+    return np.where((near <= 0.0) & (far >= 0.0), far, 0.0)

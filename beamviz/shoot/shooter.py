@@ -70,6 +70,7 @@ class ShotPass:
     paths: int
     points: PointBatch
     surface_photons: SurfacePhotonBatch = field(default_factory=SurfacePhotonBatch.empty)
+    counters: dict[str, int] = field(default_factory=dict)  # "Category/Name": count
 
 
 class _Paths:
@@ -122,6 +123,8 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     beams: list[BeamBatch] = []
     points: list[PointBatch] = []
     photons: list[SurfacePhotonBatch] | None = [] if store_surface_photons else None
+    tally: dict[str, int] = {}
+    leaked_paths = 0
 
     for _ in range(MAX_STEPS):
         if len(paths) == 0:
@@ -129,9 +132,16 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         t, tri = prepared.engine.intersect(paths.pos, paths.dir)
         med = paths.medium
         in_medium = med != VACUUM
-        # A bounded medium always ends at a surface; a miss inside one is a leak through a
-        # crack in the geometry, and the path is treated as escaping there.
-        leaked = in_medium & (tri == MISS)
+        # A medium always ends at a surface inside its bounds. A path that would go past
+        # them first (no hit at all, or the next hit outside) has left through a crack in
+        # the geometry, and its medium id is stale: its segment in the medium ends at the
+        # bounds, and past them it goes on in whatever medium is there.
+        bound = np.full(len(paths), np.inf)
+        bound[in_medium] = free_flight.box_exit(
+            mtab.bound_min[med[in_medium]], mtab.bound_max[med[in_medium]],
+            paths.pos[in_medium], paths.dir[in_medium], slack=eps)
+        leaked = in_medium & (bound < t)
+        end = np.where(leaked, bound, t)
         u = rng.random((len(paths), 6))
         d = np.full(len(paths), np.inf)
         uniform = in_medium & ~heterogeneous[med]
@@ -139,23 +149,30 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                                                     u[uniform, 0], u[uniform, 1])
         grid = in_medium & heterogeneous[med]
         if grid.any():
-            d[grid] = delta_track(mtab, med[grid], paths.pos[grid], paths.dir[grid], t[grid],
-                                  rng)
+            d[grid] = delta_track(mtab, med[grid], paths.pos[grid], paths.dir[grid], end[grid],
+                                  rng, tally)
         # Long beams run to the surface (the estimator applies Tr_b); in grid media the beam
         # is short, ending at the delta-tracked collision, so Tr_b / pdf = 1.
-        length = np.where(grid, np.minimum(d, t), t)
-        store = in_medium & scatters[med] & ~leaked & store_beams
+        length = np.where(grid, np.minimum(d, end), end)
+        store = in_medium & scatters[med] & (length > 0) & store_beams
         beams.append(BeamBatch.build(paths.pos[store], paths.dir[store], length[store],
                                      paths.power[store], med[store], paths.bounce[store],
                                      paths.path[store]))
-        collide = in_medium & (d < t)
-        through = in_medium & ~collide & ~leaked
+        collide = in_medium & (d < end)
+        through = in_medium & ~collide
+        cracked = leaked & ~collide
+        leaked_paths += int(cracked.sum())
 
         # Medium passage without collision: Tr / P(no collision) (1 in grey media).
         old = paths.power[through]
         paths.power[through] = old * free_flight.pass_through_weight(
-            sigma_t[med[through]], grey[med[through]], t[through])
+            sigma_t[med[through]], grey[med[through]], end[through])
         ledger.absorbed_medium += (old - paths.power[through]).sum(axis=0)
+        if cracked.any():  # on past the bounds, in the medium found there (never the old one)
+            past = paths.pos[cracked] + paths.dir[cracked] * (end[cracked, None] + eps)
+            found = prepared.medium_at(past)
+            paths.pos[cracked] = past
+            paths.medium[cracked] = np.where(found == med[cracked], VACUUM, found)
 
         # Medium collision: σs Tr / pdf, then a new direction by HG.
         old = paths.power[collide]
@@ -171,10 +188,10 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         paths.dir[collide] = hg_sample(paths.dir[collide], g[med[collide]],
                                        u[collide, 2], u[collide, 3])
 
-        escaped = (tri == MISS) & ~collide
+        escaped = (tri == MISS) & ~collide & ~cracked
         ledger.escaped += paths.power[escaped].sum(axis=0)
 
-        surface = ~collide & ~escaped
+        surface = ~collide & ~escaped & ~cracked
         scattered = collide.copy()
         surface_event = np.zeros(len(paths), bool)
         if surface.any():
@@ -212,8 +229,11 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
+    counters = {"Shooter/paths leaked through cracks": leaked_paths,
+                "Delta tracking/tentative collisions": tally.get("tentative", 0),
+                "Delta tracking/paths outside their grid": tally.get("outside", 0)}
     return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points),
-                    SurfacePhotonBatch.concatenate(photons or []))
+                    SurfacePhotonBatch.concatenate(photons or []), counters)
 
 
 def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarray,
