@@ -42,7 +42,12 @@ from beamviz.hetero.light_maps import build_light_maps
 from beamviz.progressive import parallel_radius
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
-from beamviz.shoot.rng import STREAM_LIGHT_MAPS, STREAM_SHADOW_MAP, pass_rng
+from beamviz.shoot.rng import (
+    STREAM_LIGHT_MAPS,
+    STREAM_SHADOW_MAP,
+    STREAM_SHADOW_RAYS,
+    pass_rng,
+)
 
 
 class GpuBackend:
@@ -94,7 +99,10 @@ class GpuBackend:
         clock = time.perf_counter
         gpu_surfaces = self.surface_pass.supported
         t0 = clock()
-        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam)
+        # Where the CPU shades the surfaces, its shadow rays march grids with a per-pass phase.
+        shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
+        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam,
+                             shadow_offset=shadow_offset)
         t1 = clock()
         self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform,
                                     p.media.scatters if self.point_pass is not None else None)
