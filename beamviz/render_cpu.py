@@ -48,10 +48,10 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
                  shadow_offset: float = 0.5,
                  camera: PinholeCamera | None = None,
                  surface_photons: SurfacePhotonBatch | None = None,
-                 surface_radius: float = 0.0) -> CameraFrame:
+                 surface_radius: float = 0.0, march_grids: bool = True) -> CameraFrame:
     """Trace the pixel rays of a pass (from `camera`, default the scene's): media, first
     surfaces, the ray-marched optical depth of grid media (samples shifted by `march_offset`
-    of a step), and (unless another stage shades them) direct surface light (its shadow
+    of a step; skipped when neither `march_grids` nor `shade_surfaces` asks for it), and (unless another stage shades them) direct surface light (its shadow
     rays marched through grid media with phase `shadow_offset`) plus the indirect light of
     `surface_photons` gathered with radius `surface_radius`."""
     cam = prepared.camera if camera is None else camera
@@ -62,7 +62,9 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
              else int(prepared.medium_at(cam.position[None])[0]))  # a lens point's medium
     w = walk(prepared, origins, directions, np.full(len(directions), start))
     grid_depth = None
-    if media.heterogeneous.any():
+    # The march's optical depth is read by the CPU estimators and the CPU's surface shading;
+    # the GPU's beam pass takes the camera's from its deep shadow map instead.
+    if media.heterogeneous.any() and (shade_surfaces or march_grids):
         grid_depth = march_table(media, origins, directions, w.end_t, step=march_step(media),
                                  offset=march_offset)
     if not shade_surfaces:

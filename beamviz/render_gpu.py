@@ -102,7 +102,7 @@ class GpuBackend:
         # Where the CPU shades the surfaces, its shadow rays march grids with a per-pass phase.
         shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
         frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam,
-                             shadow_offset=shadow_offset)
+                             shadow_offset=shadow_offset, march_grids=False)
         t1 = clock()
         self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform,
                                     p.media.scatters if self.point_pass is not None else None)
