@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -140,10 +141,7 @@ class Renderer:
 
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""
-        t0 = time.perf_counter()
-        shot = shoot_for_pass(self.prepared, pass_index, needs_points=self.backend.needs_points,
-                              shoot=self.shoot)
-        return self.accumulate(pass_index, shot, time.perf_counter() - t0)
+        return self.accumulate(pass_index, *self._timed_shot(pass_index))
 
     def accumulate(self, pass_index: int, shot: ShotPass, shoot_seconds: float) -> np.ndarray:
         """Evaluate pass `pass_index` from its shot (`shoot_for_pass`, possibly made on
@@ -180,16 +178,39 @@ class Renderer:
             on_pass: Callable[[int], bool | None] | None = None) -> int:
         """Run passes 1..passes (continuing after those already done); stop after the pass
         that crosses `time_budget` seconds, or when `on_pass(i)` returns False. Returns the
-        number of passes accumulated."""
+        number of passes accumulated.
+
+        Pass i + 1 is shot on a worker thread while the backend evaluates pass i (the ray
+        engine and numpy release the GIL), so a pass costs about its slower stage; each
+        shot is a pure function of (scene, seed, pass), so the image is the one that
+        `run_pass` in sequence gives.
+        """
         start = time.perf_counter()
         first = self.average.passes + 1
-        for i in range(first, passes + 1):
-            self.run_pass(i)
-            if on_pass is not None and on_pass(i) is False:
-                break
-            if time_budget is not None and time.perf_counter() - start >= time_budget:
-                break
+        if first > passes:
+            return self.average.passes
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="beamviz-shoot")
+        try:
+            pending = pool.submit(self._timed_shot, first)
+            for i in range(first, passes + 1):
+                shot, seconds = pending.result()
+                if i < passes:
+                    pending = pool.submit(self._timed_shot, i + 1)
+                self.accumulate(i, shot, seconds)
+                if on_pass is not None and on_pass(i) is False:
+                    break
+                if time_budget is not None and time.perf_counter() - start >= time_budget:
+                    break
+        finally:
+            # A shot made ahead for a pass that will not run is dropped without waiting.
+            pool.shutdown(wait=False, cancel_futures=True)
         return self.average.passes
+
+    def _timed_shot(self, pass_index: int) -> tuple[ShotPass, float]:
+        t0 = time.perf_counter()
+        shot = shoot_for_pass(self.prepared, pass_index, needs_points=self.backend.needs_points,
+                              shoot=self.shoot)
+        return shot, time.perf_counter() - t0
 
     @property
     def image(self) -> np.ndarray:

@@ -154,10 +154,10 @@ def test_second_sigint_during_the_final_write_still_writes(
     from beamviz import cli
     from beamviz.render import Renderer
 
-    real_run_pass, real_write_exr = Renderer.run_pass, beamviz.output.exr.write_exr
+    real_accumulate, real_write_exr = Renderer.accumulate, beamviz.output.exr.write_exr
 
-    def run_pass(self, pass_index: int):
-        image = real_run_pass(self, pass_index)
+    def accumulate(self, *args):
+        image = real_accumulate(self, *args)
         os.kill(os.getpid(), signal.SIGINT)
         return image
 
@@ -165,7 +165,7 @@ def test_second_sigint_during_the_final_write_still_writes(
         os.kill(os.getpid(), signal.SIGINT)
         return real_write_exr(*args, **kwargs)
 
-    monkeypatch.setattr(Renderer, "run_pass", run_pass)
+    monkeypatch.setattr(Renderer, "accumulate", accumulate)
     monkeypatch.setattr(beamviz.output.exr, "write_exr", write_exr)
     exr = tmp_path / "img.exr"
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
