@@ -668,6 +668,13 @@ VARIANCE_DIMENSION = {"pp3d": 2, "bp2d": 2, "bp3d": 2, "pb3d": 1, "pb2d": 1, "bb
                       "bb2d-query": 1, "bb2d-beam": 1, "bb1d": 1}
 
 
+def schedule_radius(i: int, alpha: float, dimension: int) -> float:
+    """r_i/r_1 from the closed form r_i^D = r_1^D Γ(i+α)/(Γ(1+α)Γ(i+1)) (theory.md §3.1),
+    written out here so that the predictions below do not come from the code under test."""
+    log_ratio = math.lgamma(i + alpha) - math.lgamma(1.0 + alpha) - math.lgamma(i + 1.0)
+    return math.exp(log_ratio / dimension)
+
+
 def predicted_rmse_ratio(name: str, few: int, many: int, alpha: float = 0.8) -> float:
     """RMSE(many)/RMSE(few) of a noise-dominated progressive average: the passes are
     independent with Var_i ∝ r_i^-D' and r_i^D = r_1^D Γ(i+α)/(Γ(1+α)Γ(i+1)), so
@@ -675,22 +682,42 @@ def predicted_rmse_ratio(name: str, few: int, many: int, alpha: float = 0.8) -> 
     d, dv = BLUR[name], VARIANCE_DIMENSION[name]
 
     def var(n):
-        return sum((radius_at(i, 1.0, alpha, d)) ** -dv for i in range(1, n + 1)) / n**2
+        return sum(schedule_radius(i, alpha, d) ** -dv for i in range(1, n + 1)) / n**2
     return math.sqrt(var(many) / var(few))
+
+
+def predicted_variance_growth(name: str, few: int, many: int, alpha: float = 0.8) -> float:
+    """Mean per-pass variance of passes few+1..many over that of passes 1..few: Var_i ∝
+    r_i^-D', so a shrinking radius makes single passes noisier (theory.md §3.3); a radius
+    that never shrinks gives 1."""
+    d, dv = BLUR[name], VARIANCE_DIMENSION[name]
+    w = [schedule_radius(i, alpha, d) ** -dv for i in range(1, many + 1)]
+    return (sum(w[few:]) / (many - few)) / (sum(w[:few]) / few)
 
 
 @pytest.mark.parametrize("name", list(BLUR))
 def test_converges_to_quadrature_isotropic(shots, name):
     """g = 0, 16×16: blocks (4×4 pixels for beam data after 32 passes of 20k paths, 8×8 for
     point data after 48 passes of 100k) within 5 % and the image mean within 3 % of the
-    quadrature; and the RMSE falls from N to 4N passes as the schedule predicts for its
-    blur dimension and α: below 1.4× `predicted_rmse_ratio` (and above half of it). The
-    margin covers the bias the prediction leaves out (+2–12 %) and the scatter of an RMSE
-    measured on one run of 256 pixels (0.45–0.73 for a prediction of 0.53 over eight seed
-    sets of bb2d-beam)."""
+    quadrature; the RMSE falls from N to 4N passes as the schedule predicts for its blur
+    dimension and α: below 1.4× `predicted_rmse_ratio` (and above half of it). The margin
+    covers the bias the prediction leaves out (+2–12 %) and the scatter of an RMSE measured
+    on one run of 256 pixels (0.45–0.73 for a prediction of 0.53 over eight seed sets of
+    bb2d-beam).
+
+    That ratio cannot tell a shrinking radius from a frozen one here: at r = 0.05 the error
+    is noise (the image mean is biased by < 0.3 %), and a frozen radius predicts 4^-1/2 =
+    0.50, steeper than α = 0.8 (0.53–0.56); measured, bb1d gave 0.40 frozen and 0.48
+    shrinking. What does tell them apart is the noise of single passes (theory.md §3.3):
+    Var_i ∝ r_i^-D', so passes N+1..4N are `predicted_variance_growth` times noisier than
+    passes 1..N (1.11–1.37 by estimator) and a frozen radius gives 1. The measured growth
+    must show at least half of the predicted excess and at most twice it. Measured on these
+    shots: within +0.005 of the prediction for point data and +0.03–0.04 for beam data (the
+    same beams give 0.98–1.08 with a frozen radius, so for the D = 3 beam estimators, whose
+    excess is 0.107, the check has a margin of only ~0.01 against a frozen radius)."""
     points_data = name in POINT_DATA
     few, many = (POINT_FEW, POINT_MANY) if points_data else (FEW, MANY)
-    img, at, ref = _run(name, 0.0, 16, many, shots, checkpoints=(few,))
+    img, at, ref = _run(name, 0.0, 16, many, shots, checkpoints=range(1, many + 1))
     block = 8 if points_data else 4
     blocks = _blocks(img, 16, block) / _blocks(ref, 16, block) - 1.0
     overall = img.mean(axis=0) / ref.mean(axis=0) - 1.0
@@ -701,6 +728,12 @@ def test_converges_to_quadrature_isotropic(shots, name):
     ratio = rmse_many / rmse_few
     expected = predicted_rmse_ratio(name, few, many)
     assert 0.5 * expected < ratio < 1.4 * expected, (ratio, expected)
+    # Per-pass images from the running sums: pass i = i·mean_i − (i−1)·mean_(i−1).
+    passes = [at[1]] + [i * at[i] - (i - 1) * at[i - 1] for i in range(2, many + 1)]
+    mse = np.array([np.mean((p / ref - 1.0) ** 2) for p in passes])
+    growth = mse[few:].mean() / mse[:few].mean()
+    excess = predicted_variance_growth(name, few, many) - 1.0
+    assert 1.0 + 0.5 * excess < growth < 1.0 + 2.0 * excess, (growth, 1.0 + excess)
 
 
 @pytest.mark.parametrize("name", list(BLUR))
