@@ -24,6 +24,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
@@ -289,11 +290,69 @@ def test_unknown_key_is_named(table: tuple, key: str, value: Any) -> None:
     assert err.problem.startswith("unknown key")
 
 
-@FAST
-@given(st.sampled_from([p for p in ALL_PATHS if not isinstance(p[-1], int)]))
-def test_missing_key_is_a_scene_error_or_a_default(path: tuple) -> None:
-    data = edit(BASE, path[:-1], lambda t: {k: v for k, v in t.items() if k != path[-1]})
-    outcome(lambda: scene_from_dict(data))
+# What docs/scene-format.md gives each optional key of the base scene when it is left out:
+# leaves by their value, tables by the empty table (whose keys then take the defaults above).
+DOCUMENTED_DEFAULTS: dict[tuple, Any] = {
+    ("film", "width"): 256, ("film", "height"): 256,
+    ("camera", "position"): [0.0, 1.0, 4.0], ("camera", "look_at"): [0.0, 1.0, 0.0],
+    ("camera", "up"): [0.0, 1.0, 0.0], ("camera", "fov"): 40.0,
+    ("render", "passes"): 64, ("render", "beams_per_pass"): 10000, ("render", "radius"): 0.02,
+    ("render", "alpha"): 0.8, ("render", "max_bounces"): 16, ("render", "seed"): 1,
+    ("medium", 0, "g"): 0.0,
+    ("shape", 0, "normal"): [0.0, 1.0, 0.0],
+    ("shape", 0, "material", "albedo"): [0.8, 0.8, 0.8],
+    ("shape", 1, "material", "albedo"): [0.8, 0.8, 0.8],
+    ("film",): {}, ("camera",): {}, ("render",): {}, ("medium",): [], ("shape",): [],
+    ("shape", 0, "material"): {"type": "diffuse"}, ("shape", 1, "material"): {"type": "diffuse"},
+}
+# Required keys whose absence is reported with a problem other than "is required".
+MISSING_PROBLEM = {
+    ("light",): "the scene has no light; add a [[light]] table",
+    ("medium", 0, "box"): "medium 'fog' has no box and no shape names it as interior; give "
+                          "it a box or set interior = 'fog' on a closed shape",
+}
+KEY_PATHS = [p for p in ALL_PATHS if not isinstance(p[-1], int)]
+
+
+def _without(path: tuple) -> dict[str, Any]:
+    return edit(BASE, path[:-1], lambda t: {k: v for k, v in t.items() if k != path[-1]})
+
+
+def _renders_finite(scene: m.Scene) -> None:
+    """One pass of 500 light paths on an 8×8 film (CPU reference) is finite and non-negative."""
+    from dataclasses import replace
+
+    from beamviz.render import Renderer, make_backend
+
+    small = replace(scene, film=replace(scene.film, width=8, height=8),
+                    render=replace(scene.render, beams_per_pass=500, passes=1))
+    prepared = prepare(small)
+    renderer = Renderer(prepared, make_backend(prepared, "cpu"))
+    renderer.run(1)
+    assert np.isfinite(renderer.image).all() and (renderer.image >= 0).all()
+
+
+@pytest.mark.parametrize("path", [p for p in KEY_PATHS if p in DOCUMENTED_DEFAULTS],
+                         ids=loader_key)
+def test_missing_optional_key_takes_the_documented_default(path: tuple) -> None:
+    loaded = outcome(lambda: scene_from_dict(_without(path)))
+    assert isinstance(loaded, m.Scene), loaded
+    assert loaded == scene_from_dict(edit(BASE, path, lambda _: DOCUMENTED_DEFAULTS[path]))
+    _renders_finite(loaded)
+
+
+@pytest.mark.parametrize("path", [
+    pytest.param(p, marks=pytest.mark.xfail(
+        strict=True, reason="the loader names the next key, medium[0].sigma_s, as an unknown "
+                            "key (difflib finds it close to the missing sigma_a before it is "
+                            "read)")) if p == ("medium", 0, "sigma_a") else p
+    for p in KEY_PATHS if p not in DOCUMENTED_DEFAULTS], ids=loader_key)
+def test_missing_required_key_is_a_scene_error_naming_it(path: tuple) -> None:
+    err = outcome(lambda: scene_from_dict(_without(path), source="scene.toml"))
+    assert isinstance(err, SceneError), "loaded without a required key"
+    assert err.key == loader_key(path)
+    assert err.problem == MISSING_PROBLEM.get(path, "is required")
+    assert str(err) == f"scene.toml: {loader_key(path)}: {err.problem}"
 
 
 @pytest.mark.parametrize(("path", "key"), [
@@ -314,11 +373,24 @@ def test_missing_required_key_is_named(path: tuple, key: str) -> None:
                                   ("light", 0, "power", 1), ("camera", "position")])
 def test_integer_beyond_float_range_is_a_scene_error(path: tuple) -> None:
     data = edit(BASE, path, lambda _: HUGE_INT)
-    outcome(lambda: scene_from_dict(data))
+    err = outcome(lambda: scene_from_dict(data, source="scene.toml"))
+    assert isinstance(err, SceneError), "an integer beyond float range was accepted"
+    # A vector names its first element.
+    key = loader_key(path) + ("[0]" if path == ("camera", "position") else "")
+    assert err.key == key
+    assert err.problem == "must be finite, got an integer of 1329 bits"
+    assert str(err).startswith(f"scene.toml: {key}: ")
 
 
 def test_integer_literal_of_5000_digits_is_a_scene_error(folder: Path) -> None:
-    load_text(folder, BASE_TEXT.replace("seed = 1", "seed = 1" + "0" * 5000))
+    # Python's int() refuses literals over 4300 digits inside the TOML parser, which then
+    # gives no line, so the error names the file (an empty key path) and the parser's reason.
+    assert "seed = 1\n" in BASE_TEXT
+    err = load_text(folder, BASE_TEXT.replace("seed = 1\n", "seed = 1" + "0" * 5000 + "\n"))
+    assert isinstance(err, SceneError), "a 5000-digit integer literal was accepted"
+    assert err.key == ""
+    assert err.problem.startswith("invalid TOML: ") and "4300 digits" in err.problem
+    assert str(err) == f"{folder / 'scene.toml'}: {err.problem}"
 
 
 def test_huge_integers_where_integers_belong() -> None:
