@@ -2,8 +2,16 @@
 and pass count, and its linear EXR must match tests/golden/<scene>.exr.
 
 Strict comparison holds on the reference driver (Mesa llvmpipe); elsewhere the render is
-still made and sanity-checked. On failure, boosted difference images go to
-tests/golden/_failures/. Regenerate with `pytest tests/golden --regenerate-goldens`.
+still made and sanity-checked, and the comparison is skipped with the driver's name. On
+failure, boosted difference images go to tests/golden/_failures/. Regenerate with
+`pytest tests/golden --regenerate-goldens`.
+
+A golden regenerated from a wrong renderer would agree with that renderer, so each compared
+scene is also anchored to an independent answer: the float64 CPU reference backend renders
+it with the same seed, passes and light paths (hence the same beams), and the GPU's 8×8-pixel
+block means must agree with it. The CPU's Beam×Beam 1D is all-pairs, 4 s (spotlight_fog) and
+7 s (smoke_shaft) at 64², four times that at 128², so the anchor renders both backends at
+ANCHOR_SIZE = 64.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import pytest
 from beamviz.gpu.context import renderer_info
 from beamviz.output.exr import read_exr, write_exr
 from beamviz.output.png import write_png
-from beamviz.render import Renderer
+from beamviz.render import Renderer, make_backend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
@@ -47,12 +55,13 @@ def test_every_scene_declares_a_declared_mode():
             assert (GOLDEN / f"{path.stem}.exr").is_file(), f"{path.name}: no golden EXR"
 
 
-def _render(ctx, path: Path) -> np.ndarray:
+def _render(ctx, path: Path, size: int = SIZE, backend: str = "gpu") -> np.ndarray:
     scene = load_scene(path)
-    scene = replace(scene, film=replace(scene.film, width=SIZE, height=SIZE),
+    scene = replace(scene, film=replace(scene.film, width=size, height=size),
                     render=replace(scene.render, passes=PASSES, beams_per_pass=PATHS))
     prepared = prepare(scene)
-    renderer = Renderer(prepared, GpuBackend(prepared, ctx))
+    renderer = Renderer(prepared, GpuBackend(prepared, ctx) if backend == "gpu"
+                        else make_backend(prepared, "cpu"))
     try:
         renderer.run(PASSES)
     finally:
@@ -78,7 +87,8 @@ def test_scene(gpu_ctx, path, request):
     assert golden.is_file(), f"no golden for {path.name}: run with --regenerate-goldens"
     expected, _ = read_exr(golden)
     if not reference_driver:
-        return  # another driver: the render above was sanity-checked only
+        pytest.skip(f"strict comparison only on Mesa llvmpipe, not {renderer_info(gpu_ctx)!r} "
+                    "(the render above was sanity-checked)")
     got = image.astype(np.float32)
     err = float(np.sqrt(np.mean((got - expected) ** 2)) / np.sqrt(np.mean(expected**2)))
     if err >= TOLERANCE:
@@ -88,3 +98,43 @@ def test_scene(gpu_ctx, path, request):
         write_png(FAILURES / f"{path.stem}.diff.png", diff / max(diff.max(), 1e-30))
         write_png(FAILURES / f"{path.stem}.got.png", got)
     assert err < TOLERANCE, f"{path.name}: relative RMSE {err:.2e} against {golden.name}"
+
+
+ANCHOR_SIZE, ANCHOR_BLOCK = 64, 8
+# Bounds on |GPU − CPU| of the 8×8-pixel block means, relative to the CPU's: (median over
+# blocks, sum over blocks / sum of the CPU's blocks, worst block).
+# - spotlight_fog (homogeneous fog): the GPU sums in float32 what the CPU sums in float64,
+#   and a pixel holds up to ~10^3 beam fragments, so rounding leaves ~sqrt(10^3)·6e-8 ≈ 2e-6
+#   (measured median 4e-8): median < 1e-5. A few pixels on shadow edges are decided
+#   differently by the GPU's shadow map and the CPU's shadow ray (at 64², 4 of 4096 pixels,
+#   one by 28 %); one such pixel moves its block by up to 1/64 of its value, so the worst
+#   block may differ by 1e-2 (measured 6.7e-3), the whole image by 1e-3 (measured 3.1e-4).
+# - smoke_shaft (density grid): the GPU's camera rays take their transmittance from the
+#   low-resolution progressive deep shadow map where the CPU ray marches the grid, an
+#   approximation of 0.8–3.7 % per pixel (tests/gpu/test_hetero_gpu.py); measured here 0.42 %
+#   median, 0.49 % overall and 2.3 % in the worst block: bounds of about twice those.
+ANCHOR_BOUNDS = {"spotlight_fog": (1e-5, 1e-3, 1e-2), "smoke_shaft": (1e-2, 1e-2, 5e-2)}
+
+
+def _blocks(image: np.ndarray) -> np.ndarray:
+    n = ANCHOR_SIZE // ANCHOR_BLOCK
+    return image.reshape(n, ANCHOR_BLOCK, n, ANCHOR_BLOCK, 3).mean(axis=(1, 3))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", [p for p in SCENES if declared_mode(p) == "compare"],
+                         ids=lambda p: p.stem)
+def test_scene_agrees_with_the_cpu_reference(gpu_ctx, path):
+    assert path.stem in ANCHOR_BOUNDS, f"{path.name}: give it anchor bounds"
+    if "llvmpipe" not in renderer_info(gpu_ctx):
+        pytest.skip(f"bounds measured on Mesa llvmpipe, not {renderer_info(gpu_ctx)!r}")
+    gpu = _blocks(_render(gpu_ctx, path, ANCHOR_SIZE, "gpu"))
+    cpu = _blocks(_render(gpu_ctx, path, ANCHOR_SIZE, "cpu"))
+    assert np.all(cpu > 0), "a dark block: its relative error says nothing"
+    rel = np.abs(gpu - cpu) / cpu
+    median, overall, worst = ANCHOR_BOUNDS[path.stem]
+    measured = (float(np.median(rel)), float(np.abs(gpu - cpu).sum() / cpu.sum()),
+                float(rel.max()))
+    assert measured[0] < median and measured[1] < overall and measured[2] < worst, (
+        f"{path.name}: block means against the CPU reference (median, overall, worst) "
+        f"{measured}, bounds {ANCHOR_BOUNDS[path.stem]}")
