@@ -20,6 +20,7 @@ from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
+from tests.gpu.matching import assert_matches
 from tests.scenes import FOG_BOX
 
 TOLERANCE = 1e-3
@@ -72,8 +73,7 @@ def test_beams_parallel_and_into_the_eye(gpu_ctx, g):
                + [eye + np.array([0.01 * k, -0.02, -0.5]) for k in range(4)])
     beams = _beams(origins, dirs, np.full(8, 2.5))
     cpu, gpu = _both(gpu_ctx, prepared, beams, 0.02)
-    if cpu.max() > 0:
-        assert _rel(gpu, cpu) < TOLERANCE
+    assert_matches(gpu, cpu, min_lit=20)  # the eight beams light 25 pixels at every g
 
 
 def test_vacuum_like_medium_is_linear_in_sigma_s(gpu_ctx):
@@ -116,13 +116,14 @@ def test_very_thick_medium(gpu_ctx):
     assert _rel(gpu, cpu) < TOLERANCE
 
 
-@pytest.mark.parametrize("radius", [1e-6 * 8 * np.sqrt(3), 30.0])
-def test_tiny_and_huge_radii(gpu_ctx, radius):
+# A 14 µm beam is seen only by the pixel rays that pass within it (3 of 1536 pixels with
+# these beams); a 30 m one covers the whole film.
+@pytest.mark.parametrize(("radius", "min_lit"), [(1e-6 * 8 * np.sqrt(3), 3), (30.0, 48 * 32)])
+def test_tiny_and_huge_radii(gpu_ctx, radius, min_lit):
     prepared = prepare(_scene(beams_per_pass=300, max_bounces=2))
     beams = shoot_pass(prepared, 1).beams
     cpu, gpu = _both(gpu_ctx, prepared, beams, radius)
-    if cpu.max() > 0:
-        assert _rel(gpu, cpu) < TOLERANCE
+    assert_matches(gpu, cpu, min_lit=min_lit)
 
 
 def test_zero_and_sub_epsilon_length_beams(gpu_ctx):
