@@ -73,11 +73,22 @@ def test_lens_pass_gpu_equals_cpu(gpu_ctx, pass_index):
                                       camera)
     finally:
         gpu_backend.close()
-    assert cpu.max() > 0
-    lit = (cpu.sum(axis=2) > 0) | (gpu.sum(axis=2) > 0)
-    # Only silhouette pixels may differ (rasterized vs ray-cast edges).
-    differ = np.abs(gpu - cpu).sum(axis=2) > 1e-3 * cpu.max()
-    assert differ.sum() <= 0.1 * lit.sum(), (differ.sum(), lit.sum())
+    # The background is black (no medium), so a pixel is lit exactly where its ray sees a
+    # square: 13 and 8 pixels for these two lens samples.
+    cpu_lit, gpu_lit = cpu.sum(axis=2) > 0, gpu.sum(axis=2) > 0
+    assert cpu_lit.sum() >= 6, f"the case lights only {cpu_lit.sum()} pixels: it tests nothing"
+    assert np.all(np.isfinite(gpu)) and np.all(gpu >= 0)
+    # Both backends take the same thin-lens ray through the same jittered pixel centre (the
+    # GPU by a sheared frustum, the CPU by a ray from the lens point), so where both see a
+    # square they shade the same point: float32 shading, within 1e-5 (measured 3e-7).
+    both = cpu_lit & gpu_lit
+    np.testing.assert_allclose(gpu[both], cpu[both], rtol=1e-5)
+    # A pixel can be lit on one side only if its centre lies within float32 rounding
+    # (~1e-5 pixel) of a square's edge, a chance of ~1e-5 per edge pixel: at most one such
+    # pixel, and no brighter than the squares' own shading.
+    flipped = cpu_lit ^ gpu_lit
+    assert flipped.sum() <= 1, np.argwhere(flipped)
+    assert gpu.max() <= cpu.max() * (1 + 1e-5)
 
 
 def test_focus_plane_stays_sharp_and_defocus_matches_the_circle_of_confusion(gpu_ctx):
