@@ -6,7 +6,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 sudo_cmd=""
 [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-packages="libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libglfw3 xvfb xauth"
+# libopengl0 (libOpenGL.so.0, GLVND's GL entry points without GLX) lets
+# tests/gpu/test_surface_pass.py query block member offsets through ctypes.
+packages="libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libopengl0 libglfw3 xvfb xauth"
 missing=""
 for p in $packages; do
   dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"

@@ -38,6 +38,7 @@ import pytest
 
 from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_direct import direct_radiance
+from beamviz.gpu.context import expect_gpu
 from beamviz.gpu.passes.surfaces import (
     LIGHT_RECORD_DTYPE,
     MAP_CUBE,
@@ -641,7 +642,11 @@ def test_block_layouts_match_the_driver(gpu_ctx: moderngl.Context, shaders: Shad
         try:
             gl = ctypes.CDLL(ctypes.util.find_library("OpenGL") or "libOpenGL.so.0")
         except OSError:
-            pytest.skip("no libOpenGL to query member offsets with")
+            reason = "no libOpenGL (Debian: libopengl0) to query member offsets with"
+            if expect_gpu():
+                pytest.fail(f"BEAMVIZ_EXPECT_LLVMPIPE=1 but {reason}; scripts/setup.sh "
+                            "installs it")
+            pytest.skip(reason)
         gl.glGetProgramResourceIndex.restype = ctypes.c_uint
         checks = [
             (_GL_UNIFORM, "lights[0]", LIGHT_RECORD_DTYPE),
