@@ -96,6 +96,47 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
     return rows
 
 
+PIPELINE_PASSES = 4  # passes of the timed progressive run (after one warm-up pass)
+
+
+def pipeline_lines(prepared: PreparedScene, paths: int,
+                   passes: int = PIPELINE_PASSES) -> list[str]:
+    """Stage times per pass of a progressive GPU render (`Renderer.run`, which shoots the
+    next pass while the GPU draws this one) and the ratios the critical path is judged by:
+    the pass wall time against its slowest stage, and the CPU work of the GPU stage
+    (camera rays, upload packing, readback) against its raster time."""
+    scene = replace(prepared.scene, render=replace(prepared.settings, beams_per_pass=paths))
+    p = replace(prepared, scene=scene)
+    renderer = Renderer(p, GpuBackend(p))
+    try:
+        renderer.run(1)  # warm-up: shader compiles, buffer growth
+        before = dict(renderer.backend.stage_seconds)
+        counters = dict(renderer.counters.values)
+        t0 = time.perf_counter()
+        renderer.run(1 + passes)
+        wall = (time.perf_counter() - t0) / passes
+        stages = {k: (v - before.get(k, 0.0)) / passes
+                  for k, v in renderer.backend.stage_seconds.items()}
+        shoot = (renderer.counters.values["Time/shoot s"] - counters["Time/shoot s"]) / passes
+        gpu = (renderer.counters.values["Time/gpu s"] - counters["Time/gpu s"]) / passes
+    finally:
+        renderer.close()
+    cpu_side = stages.get("camera", 0.0) + stages.get("upload", 0.0) + stages.get(
+        "readback", 0.0) + max(gpu - sum(stages.values()), 0.0)
+    rows = [("shoot (worker thread)", shoot), *((f"gpu backend: {k}", v)
+                                               for k, v in stages.items()),
+            ("gpu backend: accumulate and firewall", max(gpu - sum(stages.values()), 0.0)),
+            ("pass wall", wall)]
+    lines = ["", f"Progressive GPU render, {paths} light paths per pass, {passes} passes:", "",
+             "| stage | ms per pass |", "|---|---|"]
+    lines += [f"| {name} | {seconds * 1e3:.1f} |" for name, seconds in rows]
+    lines += ["", "| ratio | value |", "|---|---|",
+              f"| pass wall ÷ slowest stage | {wall / max(shoot, gpu):.2f} |",
+              f"| CPU outside shooting ÷ raster | "
+              f"{cpu_side / max(stages.get('raster', 0.0), 1e-12):.3f} |"]
+    return lines
+
+
 def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
     """Run every measurement and return a Markdown report."""
     scene = replace(scene, film=replace(scene.film, width=size, height=size))
@@ -120,6 +161,7 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
                      f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} |")
+    lines += pipeline_lines(prepared, min(10_000, max(path_counts)))
     return "\n".join(lines)
 
 
