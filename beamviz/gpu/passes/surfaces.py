@@ -263,7 +263,8 @@ def _polytope(
     triangles are not one."""
     rel = tris - center
     offsets = np.einsum("tc,tc->t", normals, rel[:, 0])
-    vertices = rel.reshape(-1, 3)
+    # Every vertex is shared by several triangles: test each once against every plane.
+    vertices = np.unique(rel.reshape(-1, 3), axis=0)
     radius = float(np.linalg.norm(vertices, axis=1).max())
     tol = 1e-9 * radius
     if np.any(offsets <= 0) or np.any(vertices @ normals.T > offsets[None, :] + tol):
