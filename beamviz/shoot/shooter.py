@@ -23,24 +23,35 @@ thus comes from photons only, and nothing is counted twice.
 from __future__ import annotations
 
 import logging
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.hetero.tracking import delta_track
-from beamviz.raycast import MISS
-from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM, PreparedScene
-from beamviz.shoot import media as free_flight
+from beamviz.scene.prepare import VACUUM, PreparedScene
+from beamviz.shoot import kernels
 from beamviz.shoot.lights import sample_emission
-from beamviz.shoot.phase import hg_sample
 from beamviz.shoot.rng import STREAM_SHOOT, pass_rng
-from beamviz.shoot.surfaces import facing, reflect, sample_dielectric, sample_diffuse
 
 log = logging.getLogger(__name__)
 
 ROULETTE_AFTER = 3  # scattering events before Russian roulette may end a path
 MAX_STEPS = 100_000  # wavefront steps per pass; only a path stuck between surfaces gets here
+# Paths per range of a wavefront step. Ranges are the unit of work of the threads, and each
+# has its own row of the energy ledger, so a fixed size makes the sums (and everything
+# else) the same whatever the number of threads.
+CHUNK = 8192
+THREADS_ENV = "BEAMVIZ_SHOOTER_THREADS"
+
+
+def shooter_threads() -> int:
+    """Threads the shooter runs a step's ranges on: $BEAMVIZ_SHOOTER_THREADS, else one per
+    CPU core. The result does not depend on it."""
+    value = os.environ.get(THREADS_ENV, "")
+    return max(1, int(value)) if value.strip() else max(1, os.cpu_count() or 1)
 
 
 @dataclass
@@ -94,9 +105,45 @@ class _Paths:
         return len(self.pos)
 
 
+class _StepOutputs:
+    """One step's beams, points and surface photons: a path stores at most one of each per
+    step, so the range [lo, hi) writes its records from row lo on, and `collect` keeps each
+    range's rows in range order."""
+
+    def __init__(self, n: int, store_points: bool, store_photons: bool) -> None:
+        def columns(rows, kinds):  # "v": (rows, 3) float, "f": (rows,) float, "i": int
+            return tuple(np.empty((rows, 3)) if k == "v" else
+                         np.empty(rows, float if k == "f" else np.int64) for k in kinds)
+
+        # (origin, direction, length, power, medium, bounce, path): BeamBatch.build's order,
+        # and likewise for PointBatch.build and SurfacePhotonBatch.build.
+        self.beam = columns(n, "vvfviii")
+        self.point = columns(n if store_points else 0, "vvvii")
+        self.photon = columns(n if store_photons else 0, "vvvvii")
+
+    def collect(self, ranges, counts, beams: list, points: list, photons: list) -> None:
+        for (_, lo, _), (n_beams, n_points, n_photons) in zip(ranges, counts, strict=True):
+            if n_beams:
+                beams.append(tuple(col[lo:lo + n_beams] for col in self.beam))
+            if n_points:
+                points.append(PointBatch.build(*(col[lo:lo + n_points] for col in self.point)))
+            if n_photons:
+                photons.append(SurfacePhotonBatch.build(
+                    *(col[lo:lo + n_photons] for col in self.photon)))
+
+
+def _book(ledger: EnergyLedger, rows: np.ndarray) -> None:
+    """Add a step's ledger rows (kernels.L_*, 3) to the pass's ledger."""
+    ledger.absorbed_medium += rows[kernels.L_MEDIUM]
+    ledger.absorbed_surface += rows[kernels.L_SURFACE]
+    ledger.escaped += rows[kernels.L_ESCAPED]
+    ledger.truncated += rows[kernels.L_TRUNCATED]
+    ledger.roulette += rows[kernels.L_ROULETTE]
+
+
 def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None, *,
                store_points: bool = False, store_surface_photons: bool = False,
-               store_beams: bool = True) -> ShotPass:
+               store_beams: bool = True, threads: int | None = None) -> ShotPass:
     """Trace `n_paths` light paths (default: the scene's beams_per_pass) for pass `pass_index`.
 
     The random stream depends only on (seed, pass_index), so the same pass always gives the
@@ -104,128 +151,125 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     numbers). `store_points` also keeps a volume photon at every medium collision;
     `store_surface_photons` a surface photon at every diffuse hit after a scattering event
     (see the module docstring); `store_beams = False` skips the beams (for estimators that
-    read photon points only).
+    read photon points only). `threads` (default `shooter_threads()`) changes the speed only:
+    the output is bit-identical for any number of threads.
     """
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
     rng = pass_rng(settings.seed, pass_index, STREAM_SHOOT)
     emission = sample_emission(prepared.lights, rng, n_paths)
-    ledger = EnergyLedger(emitted=emission.power.sum(axis=0))
+    # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
+    # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
+    ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
     paths = _Paths(emission.origin, emission.direction, emission.power, emission.medium)
     mtab = prepared.media
-    sigma_t = np.concatenate([mtab.sigma_t, np.zeros((1, 3))])  # row -1: vacuum
-    sigma_s = np.concatenate([mtab.sigma_s, np.zeros((1, 3))])
-    grey = np.concatenate([mtab.grey, [True]])
-    scatters = np.concatenate([mtab.scatters, [False]])
-    g = np.concatenate([mtab.g, [0.0]])
-    heterogeneous = np.concatenate([mtab.heterogeneous, [False]])
+    sigma_t = np.ascontiguousarray(mtab.sigma_t, float)
+    sigma_s = np.ascontiguousarray(mtab.sigma_s, float)
+    grey = np.ascontiguousarray(mtab.grey, bool)
+    scatters = np.ascontiguousarray(mtab.scatters, bool)
+    g = np.ascontiguousarray(mtab.g, float)
+    heterogeneous = np.ascontiguousarray(mtab.heterogeneous, bool)
+    bound_min = np.ascontiguousarray(mtab.bound_min, float)
+    bound_max = np.ascontiguousarray(mtab.bound_max, float)
+    stab = prepared.surfaces
+    kind = np.ascontiguousarray(stab.kind, np.int64)
+    albedo = np.ascontiguousarray(stab.albedo, float)
+    ior = np.ascontiguousarray(stab.ior, float)
+    triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
+    triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
     eps = prepared.ray_epsilon
-    beams: list[BeamBatch] = []
+    beams: list[tuple[np.ndarray, ...]] = []
     points: list[PointBatch] = []
-    photons: list[SurfacePhotonBatch] | None = [] if store_surface_photons else None
+    photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
     leaked_paths = 0
+    threads = shooter_threads() if threads is None else threads
+    pool = ThreadPoolExecutor(threads) if threads > 1 else None
 
-    for _ in range(MAX_STEPS):
-        if len(paths) == 0:
-            break
-        t, tri = prepared.engine.intersect(paths.pos, paths.dir)
-        med = paths.medium
-        in_medium = med != VACUUM
-        # A medium always ends at a surface inside its bounds. A path that would go past
-        # them first (no hit at all, or the next hit outside) has left through a crack in
-        # the geometry, and its medium id is stale: its segment in the medium ends at the
-        # bounds, and past them it goes on in whatever medium is there.
-        bound = np.full(len(paths), np.inf)
-        bound[in_medium] = free_flight.box_exit(
-            mtab.bound_min[med[in_medium]], mtab.bound_max[med[in_medium]],
-            paths.pos[in_medium], paths.dir[in_medium], slack=eps)
-        leaked = in_medium & (bound < t)
-        end = np.where(leaked, bound, t)
-        u = rng.random((len(paths), 6))
-        d = np.full(len(paths), np.inf)
-        uniform = in_medium & ~heterogeneous[med]
-        d[uniform] = free_flight.sample_free_flight(sigma_t[med[uniform]], grey[med[uniform]],
-                                                    u[uniform, 0], u[uniform, 1])
-        grid = in_medium & heterogeneous[med]
-        if grid.any():
-            d[grid] = delta_track(mtab, med[grid], paths.pos[grid], paths.dir[grid], end[grid],
-                                  rng, tally)
-        # Long beams run to the surface (the estimator applies Tr_b); in grid media the beam
-        # is short, ending at the delta-tracked collision, so Tr_b / pdf = 1.
-        length = np.where(grid, np.minimum(d, end), end)
-        store = in_medium & scatters[med] & (length > 0) & store_beams
-        beams.append(BeamBatch.build(paths.pos[store], paths.dir[store], length[store],
-                                     paths.power[store], med[store], paths.bounce[store],
-                                     paths.path[store]))
-        collide = in_medium & (d < end)
-        through = in_medium & ~collide
-        cracked = leaked & ~collide
-        leaked_paths += int(cracked.sum())
+    def run(fn, ranges):  # the ranges in threads; results in range order
+        return list(pool.map(fn, ranges)) if pool is not None else [fn(r) for r in ranges]
 
-        # Medium passage without collision: Tr / P(no collision) (1 in grey media).
-        old = paths.power[through]
-        paths.power[through] = old * free_flight.pass_through_weight(
-            sigma_t[med[through]], grey[med[through]], end[through])
-        ledger.absorbed_medium += (old - paths.power[through]).sum(axis=0)
-        if cracked.any():  # on past the bounds, in the medium found there (never the old one)
-            past = paths.pos[cracked] + paths.dir[cracked] * (end[cracked, None] + eps)
-            found = prepared.medium_at(past)
-            paths.pos[cracked] = past
-            paths.medium[cracked] = np.where(found == med[cracked], VACUUM, found)
+    try:
+        for _ in range(MAX_STEPS):
+            n = len(paths)
+            if n == 0:
+                break
+            ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
+            pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
+            u = rng.random((n, 6))
+            t = np.empty(n)
+            tri = np.empty(n, np.int64)
+            end, d = np.empty(n), np.empty(n)
+            leaked, grid = np.empty(n, bool), np.empty(n, bool)
 
-        # Medium collision: σs Tr / pdf, then a new direction by HG.
-        old = paths.power[collide]
-        new = old * free_flight.collision_weight(sigma_t[med[collide]], sigma_s[med[collide]],
-                                                 grey[med[collide]], d[collide])
-        ledger.absorbed_medium += (old - new).sum(axis=0)
-        paths.power[collide] = new
-        if store_points:
-            points.append(PointBatch.build(
-                paths.pos[collide] + paths.dir[collide] * d[collide, None], paths.dir[collide],
-                new, med[collide], paths.bounce[collide]))
-        paths.pos[collide] = paths.pos[collide] + paths.dir[collide] * d[collide, None]
-        paths.dir[collide] = hg_sample(paths.dir[collide], g[med[collide]],
-                                       u[collide, 2], u[collide, 3])
+            def cast(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
+                     dirs=dirs, med=med):
+                _, lo, hi = r
+                t[lo:hi], tri[lo:hi] = prepared.engine.intersect(pos[lo:hi], dirs[lo:hi])
+                kernels.flight(lo, hi, pos, dirs, med, t, u, sigma_t, grey, heterogeneous,
+                               bound_min, bound_max, eps, end, d, leaked, grid)
 
-        escaped = (tri == MISS) & ~collide & ~cracked
-        ledger.escaped += paths.power[escaped].sum(axis=0)
+            run(cast, ranges)
+            if grid.any():
+                # In grid media the beam is short, ending at the delta-tracked collision,
+                # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
+                d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid], rng,
+                                      tally)
+            out = _StepOutputs(n, store_points, store_surface_photons)
+            ledger_rows = np.zeros((len(ranges), 10, 3))
+            state = np.empty(n, np.int64)
+            crossed, to_front, alive = (np.empty(n, bool) for _ in range(3))
 
-        surface = ~collide & ~escaped & ~cracked
-        scattered = collide.copy()
-        surface_event = np.zeros(len(paths), bool)
-        if surface.any():
-            surface_event = _surface_interaction(prepared, paths, surface, t, tri, u, ledger, eps,
-                                                 photons)
-            scattered |= surface_event
-        alive = ~escaped
+            def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
+                     dirs=dirs, power=power, med=med, out=out, state=state, crossed=crossed,
+                     to_front=to_front, alive=alive, ledger_rows=ledger_rows):
+                c, lo, hi = r
+                counts = kernels.medium_step(
+                    lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
+                    end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
+                    store_points, state, ledger_rows, *out.beam, *out.point)
+                n_photons = kernels.surface_step(
+                    lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
+                    triangle_surface, triangle_normal, kind, albedo, ior, eps,
+                    store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
+                kernels.roulette_step(lo, hi, c, power, paths.bounce, paths.initial_max, u,
+                                      state, settings.max_bounces, ROULETTE_AFTER,
+                                      ledger_rows, alive)
+                return (*counts, n_photons)
 
-        # Count the scattering event; paths past max_bounces stop here with their power.
-        paths.bounce[scattered] += 1
-        over = scattered & (paths.bounce > settings.max_bounces)
-        ledger.truncated += paths.power[over].sum(axis=0)
-        alive &= ~over
+            counts = run(move, ranges)
+            out.collect(ranges, counts, beams, points, photons)
+            rows = ledger_rows.sum(axis=0)
+            _book(ledger, rows[:5] + rows[5:])
 
-        # Russian roulette on throughput relative to the emitted power.
-        rr = scattered & alive & (paths.bounce >= ROULETTE_AFTER)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            q = np.clip(paths.power.max(axis=1) / paths.initial_max, 0.0, 1.0)
-        q = np.nan_to_num(q, nan=0.0)
-        killed = rr & (u[:, 5] >= q)
-        boosted = rr & ~killed & (q < 1.0)
-        before = paths.power[boosted].copy()
-        paths.power[boosted] /= q[boosted, None]
-        ledger.roulette += paths.power[killed].sum(axis=0)
-        ledger.roulette -= (paths.power[boosted] - before).sum(axis=0)
-        alive &= ~killed
-        alive &= np.any(paths.power > 0, axis=1)  # absorbed completely (albedo 0)
-        paths.keep(alive)
-    else:
-        ledger.truncated += paths.power.sum(axis=0)
-        log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
-                    pass_index, len(paths), MAX_STEPS)
+            # Crossing a surface puts the path in the medium on its far side.
+            across = np.flatnonzero(crossed)
+            if len(across):
+                med[across] = prepared.medium_across(triangle_surface[tri[across]],
+                                                     to_front[across], pos[across])
+            # A medium always ends at a surface inside its bounds. A path that went past
+            # them first (no hit at all, or the next hit outside) has left through a crack
+            # in the geometry, and its medium id is stale: its segment in the medium ended
+            # at the bounds, and past them it goes on in whatever medium is there (never
+            # the old one).
+            cracked = np.flatnonzero(state == kernels.CRACKED)
+            if len(cracked):
+                leaked_paths += len(cracked)
+                past = pos[cracked] + dirs[cracked] * (end[cracked, None] + eps)
+                found = prepared.medium_at(past)
+                pos[cracked] = past
+                med[cracked] = np.where(found == med[cracked], VACUUM, found)
+            paths.keep(alive)
+        else:
+            ledger.truncated += paths.power.sum(axis=0)
+            log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
+                        pass_index, len(paths), MAX_STEPS)
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
-    batch = BeamBatch.concatenate(beams)
+    batch = BeamBatch.build(*(np.concatenate(column) for column in zip(*beams, strict=True))) \
+        if beams else BeamBatch.empty()
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
@@ -234,58 +278,3 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                 "Delta tracking/paths outside their grid": tally.get("outside", 0)}
     return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points),
                     SurfacePhotonBatch.concatenate(photons or []), counters)
-
-
-def _surface_interaction(prepared: PreparedScene, paths: _Paths, mask: np.ndarray,
-                         t: np.ndarray, tri: np.ndarray, u: np.ndarray, ledger: EnergyLedger,
-                         eps: float, photons: list[SurfacePhotonBatch] | None = None) -> np.ndarray:
-    """Move the paths in `mask` to their surface hit and scatter or cross there; with a
-    `photons` list, append the surface photons of the diffuse hits that direct lighting
-    does not see (bounce ≥ 1, module docstring), with their incident flux.
-
-    Returns the mask (over all paths) of those that had a scattering event (not NULL).
-    """
-    stab = prepared.surfaces
-    idx = np.flatnonzero(mask)
-    hit_tri = tri[idx]
-    surf = prepared.triangle_surface[hit_tri]
-    kind = stab.kind[surf]
-    normal = prepared.triangle_normal[hit_tri]
-    wi = paths.dir[idx]
-    hit = paths.pos[idx] + wi * t[idx, None]
-    n_f = facing(normal, wi)  # towards the side the photon came from
-    new_dir = wi.copy()
-    crossed = np.zeros(len(idx), bool)
-
-    null = kind == NULL
-    crossed[null] = True
-
-    diffuse = kind == DIFFUSE
-    albedo = stab.albedo[surf[diffuse]]
-    old = paths.power[idx[diffuse]]
-    if photons is not None:
-        indirect = paths.bounce[idx[diffuse]] >= 1
-        photons.append(SurfacePhotonBatch.build(
-            hit[diffuse][indirect], n_f[diffuse][indirect], wi[diffuse][indirect],
-            old[indirect], surf[diffuse][indirect], paths.bounce[idx[diffuse]][indirect]))
-    paths.power[idx[diffuse]] = old * albedo
-    ledger.absorbed_surface += (old * (1.0 - albedo)).sum(axis=0)
-    new_dir[diffuse] = sample_diffuse(n_f[diffuse], u[idx[diffuse], 2], u[idx[diffuse], 3])
-
-    mirror = kind == MIRROR
-    new_dir[mirror] = reflect(wi[mirror], n_f[mirror])
-
-    glass = kind == DIELECTRIC
-    new_dir[glass], crossed[glass] = sample_dielectric(wi[glass], normal[glass],
-                                                       stab.ior[surf[glass]], u[idx[glass], 4])
-
-    # Crossing puts the path in the medium on the far side of the surface.
-    side = np.where(crossed[:, None], -n_f, n_f)
-    paths.pos[idx] = hit + side * eps
-    to_front = np.einsum("nc,nc->n", normal, wi) > 0
-    paths.medium[idx[crossed]] = prepared.medium_across(surf[crossed], to_front[crossed],
-                                                        paths.pos[idx[crossed]])
-    paths.dir[idx] = new_dir
-    event = np.zeros(len(mask), bool)
-    event[idx] = ~null
-    return event

@@ -9,8 +9,9 @@ import sys
 import numpy as np
 
 from beamviz.output.exr import read_exr
+from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
-from beamviz.shoot.shooter import shoot_pass
+from beamviz.shoot.shooter import CHUNK, THREADS_ENV, shoot_pass, shooter_threads
 from tests.scenes import fog_box
 
 
@@ -47,3 +48,31 @@ def test_skipping_beams_leaves_the_points_and_the_ledger_unchanged():
     assert len(points_only.beams) == 0 and len(full.beams) > 0
     assert points_only.points.data.tobytes() == full.points.data.tobytes()
     assert np.array_equal(points_only.ledger.accounted(), full.ledger.accounted())
+
+
+def test_shooter_output_is_bit_identical_for_any_thread_count():
+    # Several ranges per step (CHUNK paths each) and every kind of event: glass, mirror and
+    # diffuse surfaces, media, grid media, points and surface photons.
+    for scene in ("scenes/caustic_box.toml", "scenes/smoke_shaft.toml",
+                  "scenes/spotlight_fog.toml"):
+        prepared = prepare(load_scene(scene))
+        shots = [shoot_pass(prepared, 3, 3 * CHUNK + 17, store_points=True,
+                            store_surface_photons=True, threads=threads)
+                 for threads in (1, 2, 3)]
+        for shot in shots[1:]:
+            for name in ("beams", "points", "surface_photons"):
+                assert getattr(shot, name).data.tobytes() \
+                    == getattr(shots[0], name).data.tobytes(), (scene, name)
+            for name in ("emitted", "absorbed_medium", "absorbed_surface", "escaped",
+                         "truncated", "roulette"):
+                assert getattr(shot.ledger, name).tobytes() \
+                    == getattr(shots[0].ledger, name).tobytes(), (scene, name)
+            assert shot.counters == shots[0].counters
+        assert len(shots[0].beams) + len(shots[0].surface_photons) > 0
+
+
+def test_thread_count_comes_from_the_environment(monkeypatch):
+    monkeypatch.setenv(THREADS_ENV, "3")
+    assert shooter_threads() == 3
+    monkeypatch.delenv(THREADS_ENV)
+    assert shooter_threads() >= 1

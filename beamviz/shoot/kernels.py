@@ -1,0 +1,341 @@
+"""Compiled (numba) per-path kernels of one wavefront step of the shooter.
+
+The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather and a
+scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); these kernels do the
+same work path by path, in one sweep over a range [lo, hi) of the wavefront, without
+temporaries. They hold no GIL (`nogil`), so ranges of one step run on several threads.
+
+Each kernel reproduces, per path, the numpy formulas of `shoot/media.py` (free flight, the
+one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s basis) and
+`shoot/surfaces.py` (diffuse, mirror, Fresnel dielectric), which stay the documented
+reference and are unit-tested on their own (on the bundled scenes the kernels give the
+same events as the numpy step did, with values within a few ulps: libm against numpy's
+own exp and log).
+
+Everything a range writes is indexed by path (or by the range's own slice of an output),
+and the energy ledger is summed per fixed-size chunk, so the result never depends on how
+many threads ran the ranges.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from beamviz.numerics import ISOTROPIC_G
+from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM
+from beamviz.shoot.media import EXP_LIMIT
+
+MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
+TWO_PI = 2.0 * np.pi
+
+# Path states within a step: after `medium_step` ESCAPED, COLLIDED (a medium collision),
+# CRACKED (left its medium through a crack) or AT_SURFACE; after `surface_step` a surface
+# hit is COLLIDED (a scattering event) or CROSSED_NULL (an invisible boundary crossed).
+ESCAPED, COLLIDED, CRACKED, AT_SURFACE, CROSSED_NULL = 0, 1, 2, 3, 4
+# Rows of a chunk's ledger (per channel); rows 5-9 hold their rounding errors (`_book`).
+L_MEDIUM, L_SURFACE, L_ESCAPED, L_TRUNCATED, L_ROULETTE = 0, 1, 2, 3, 4
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _book(ledger, chunk, row, c, x):
+    """ledger[chunk, row, c] += x, compensated (Neumaier): ledger[chunk, row + 5, c] holds the
+    running error, so a chunk's sum is as exact as numpy's pairwise one."""
+    total = ledger[chunk, row, c]
+    new = total + x
+    if abs(total) >= abs(x):
+        ledger[chunk, row + 5, c] += (total - new) + x
+    else:
+        ledger[chunk, row + 5, c] += (x - new) + total
+    ledger[chunk, row, c] = new
+
+
+@_jit
+def _basis(n0, n1, n2):
+    """Duff et al. 2017 orthonormal basis (t, s) of unit n, as `phase.orthonormal_basis`."""
+    sign = 1.0 if n2 >= 0 else -1.0
+    a = -1.0 / (sign + n2)
+    b = n0 * n1 * a
+    return (1.0 + sign * n0 ** 2 * a, sign * b, -sign * n0), (b, sign + n1 ** 2 * a, -n1)
+
+
+@_jit
+def _around(out, i, a0, a1, a2, cos, phi):
+    """out[i] = the unit direction at polar cosine `cos`, azimuth `phi` about (a0, a1, a2)."""
+    sin = math.sqrt(max(0.0, 1.0 - cos * cos))
+    t, s = _basis(a0, a1, a2)
+    x = sin * math.cos(phi)
+    y = sin * math.sin(phi)
+    out[i, 0] = t[0] * x + s[0] * y + a0 * cos
+    out[i, 1] = t[1] * x + s[1] * y + a1 * cos
+    out[i, 2] = t[2] * x + s[2] * y + a2 * cos
+
+
+@_jit
+def _hg_cos(g, u):
+    if abs(g) < ISOTROPIC_G:
+        cos = 1.0 - 2.0 * u
+    else:
+        s = (1.0 - g * g) / (1.0 - g + 2.0 * g * u)
+        cos = (1.0 + g * g - s * s) / (2.0 * g)
+    return min(max(cos, -1.0), 1.0)
+
+
+@_jit
+def _box_exit(bmin, bmax, m, p, w, slack):
+    """`media.box_exit` for one ray."""
+    near = -np.inf
+    far = np.inf
+    for k in range(3):
+        t1 = (bmin[m, k] - slack - p[k]) / w[k]
+        t2 = (bmax[m, k] + slack - p[k]) / w[k]
+        lo = min(t1, t2)
+        hi = max(t1, t2)
+        if not math.isnan(lo):
+            near = max(near, lo)
+        if not math.isnan(hi):
+            far = min(far, hi)
+    return far if near <= 0.0 and far >= 0.0 else 0.0
+
+
+@_jit
+def _mean_relative_exp(st, d, scale, lam):
+    """mean_c scale_c exp(-(σt_c - σt_λ) d), as `media._mean_relative_exp`."""
+    total = 0.0
+    for c in range(3):
+        diff = (st[c] - st[lam]) * d
+        if math.isnan(diff):
+            diff = 0.0
+        total += scale[c] * math.exp(-min(max(diff, -EXP_LIMIT), EXP_LIMIT))
+    return total / 3.0
+
+
+@_jit
+def flight(lo, hi, pos, dirs, medium, t, u, sigma_t, grey, heterogeneous, bound_min,
+           bound_max, eps, end, d, leaked, grid):
+    """Where each path's segment ends (`end`: the surface hit, or the medium's bounds for a
+    path that left through a crack, `leaked`) and its free-flight distance `d` in a
+    homogeneous medium (inf outside media; grid media, flagged in `grid`, are tracked by
+    the caller)."""
+    for i in range(lo, hi):
+        m = medium[i]
+        end[i] = t[i]
+        d[i] = np.inf
+        leaked[i] = False
+        grid[i] = False
+        if m == VACUUM:
+            continue
+        bound = _box_exit(bound_min, bound_max, m, pos[i], dirs[i], eps)
+        if bound < t[i]:
+            leaked[i] = True
+            end[i] = bound
+        if heterogeneous[m]:
+            grid[i] = True
+            continue
+        channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
+        s = sigma_t[m, channel]
+        d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
+
+
+@_jit
+def medium_step(lo, hi, chunk, pos, dirs, power, medium, bounce, path, t, tri, u, end, d,
+                grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams, store_points,
+                state, ledger, beam_origin, beam_dir, beam_length, beam_power, beam_medium,
+                beam_bounce, beam_path, point_pos, point_dir, point_power, point_medium,
+                point_bounce):
+    """Store each path's beam (into the outputs from `lo` on) and move it through its
+    medium: pass-through weight, or collision weight and a new HG direction (with a photon
+    point when asked). Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the
+    absorbed and escaped power in `ledger[chunk]`.
+
+    Returns (beams stored, points stored)."""
+    nb = lo
+    np_ = lo
+    for i in range(lo, hi):
+        m = medium[i]
+        if m == VACUUM:
+            state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
+            if state[i] == ESCAPED:
+                for c in range(3):
+                    _book(ledger, chunk, L_ESCAPED, c, power[i, c])
+            continue
+        length = min(d[i], end[i]) if grid[i] else end[i]
+        if scatters[m] and length > 0 and store_beams:
+            for c in range(3):
+                beam_origin[nb, c] = pos[i, c]
+                beam_dir[nb, c] = dirs[i, c]
+                beam_power[nb, c] = power[i, c]
+            beam_length[nb] = length
+            beam_medium[nb] = m
+            beam_bounce[nb] = bounce[i]
+            beam_path[nb] = path[i]
+            nb += 1
+        st = sigma_t[m]
+        if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
+            di = d[i]
+            for c in range(3):
+                old = power[i, c]
+                if grey[m]:
+                    w = sigma_s[m, c] / st[c] if st[c] > 0 else 0.0
+                else:
+                    w = sigma_s[m, c] / _mean_relative_exp(st, di, st, c)
+                    if not math.isfinite(w):
+                        w = 0.0
+                power[i, c] = old * w
+                _book(ledger, chunk, L_MEDIUM, c, old - power[i, c])
+            for c in range(3):
+                pos[i, c] = pos[i, c] + dirs[i, c] * di
+            if store_points:
+                for c in range(3):
+                    point_pos[np_, c] = pos[i, c]
+                    point_dir[np_, c] = dirs[i, c]
+                    point_power[np_, c] = power[i, c]
+                point_medium[np_] = m
+                point_bounce[np_] = bounce[i]
+                np_ += 1
+            cos = _hg_cos(g[m], u[i, 2])
+            _around(dirs, i, dirs[i, 0], dirs[i, 1], dirs[i, 2], cos, TWO_PI * u[i, 3])
+            state[i] = COLLIDED
+            continue
+        # Medium passage without collision: Tr / P(no collision) (1 in grey media).
+        if not grey[m]:
+            ones = np.ones(3)
+            for c in range(3):
+                old = power[i, c]
+                w = 1.0 / _mean_relative_exp(st, end[i], ones, c)
+                if w == np.inf:
+                    w = 0.0
+                power[i, c] = old * w
+                _book(ledger, chunk, L_MEDIUM, c, old - power[i, c])
+        if leaked[i]:
+            state[i] = CRACKED
+        elif tri[i] == MISS:
+            state[i] = ESCAPED
+            for c in range(3):
+                _book(ledger, chunk, L_ESCAPED, c, power[i, c])
+        else:
+            state[i] = AT_SURFACE
+    return nb - lo, np_ - lo
+
+
+@_jit
+def _dot(a, i, b0, b1, b2):
+    return a[i, 0] * b0 + a[i, 1] * b1 + a[i, 2] * b2
+
+
+@_jit
+def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
+                 triangle_surface, triangle_normal, kind, albedo, ior, eps, store_photons,
+                 crossed, to_front, ledger, ph_pos, ph_normal, ph_dir, ph_power, ph_surface,
+                 ph_bounce):
+    """Scatter or cross each path with state AT_SURFACE at its hit (as
+    `shooter._surface_interaction`): `crossed` paths take the medium behind the surface
+    (`to_front`: travelling towards the side the normal points to), found by the caller.
+    Sets state COLLIDED for a scattering event (any non-NULL surface). Returns the number of
+    surface photons stored (from `lo` on)."""
+    nph = lo
+    for i in range(lo, hi):
+        crossed[i] = False
+        if state[i] != AT_SURFACE:
+            continue
+        k = tri[i]
+        surf = triangle_surface[k]
+        n0, n1, n2 = triangle_normal[k, 0], triangle_normal[k, 1], triangle_normal[k, 2]
+        w0, w1, w2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        ti = t[i]
+        h0, h1, h2 = pos[i, 0] + w0 * ti, pos[i, 1] + w1 * ti, pos[i, 2] + w2 * ti
+        cos_n = n0 * w0 + n1 * w1 + n2 * w2
+        sign = 1.0 if cos_n < 0 else -1.0
+        f0, f1, f2 = n0 * sign, n1 * sign, n2 * sign  # facing the side the photon came from
+        kd = kind[surf]
+        cross = False
+        if kd == NULL:
+            cross = True
+        elif kd == DIFFUSE:
+            if store_photons and bounce[i] >= 1:
+                ph_pos[nph, 0], ph_pos[nph, 1], ph_pos[nph, 2] = h0, h1, h2
+                ph_normal[nph, 0], ph_normal[nph, 1], ph_normal[nph, 2] = f0, f1, f2
+                ph_dir[nph, 0], ph_dir[nph, 1], ph_dir[nph, 2] = w0, w1, w2
+                for c in range(3):
+                    ph_power[nph, c] = power[i, c]
+                ph_surface[nph] = surf
+                ph_bounce[nph] = bounce[i]
+                nph += 1
+            for c in range(3):
+                old = power[i, c]
+                power[i, c] = old * albedo[surf, c]
+                _book(ledger, chunk, L_SURFACE, c, old * (1.0 - albedo[surf, c]))
+            _around(dirs, i, f0, f1, f2, math.sqrt(u[i, 2]), TWO_PI * u[i, 3])
+        elif kd == MIRROR:
+            k2 = 2.0 * (w0 * f0 + w1 * f1 + w2 * f2)
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * f0, w1 - k2 * f1, w2 - k2 * f2
+        elif kd == DIELECTRIC:  # reflect with probability F, else refract
+            entering = cos_n < 0
+            e0, e1, e2 = (n0, n1, n2) if entering else (-n0, -n1, -n2)
+            eta = 1.0 / ior[surf] if entering else ior[surf]
+            cos_i = -(w0 * e0 + w1 * e1 + w2 * e2)
+            sin2_t = eta * eta * max(0.0, 1.0 - cos_i * cos_i)
+            cos_t = math.sqrt(max(0.0, 1.0 - sin2_t))
+            if sin2_t >= 1.0:
+                f = 1.0
+            else:
+                rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
+                rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
+                f = 0.5 * (rs * rs + rp * rp)
+                if math.isnan(f):
+                    f = 1.0
+            if u[i, 4] >= f:
+                cross = True
+                k2 = eta * cos_i - cos_t
+                x0, x1, x2 = eta * w0 + k2 * e0, eta * w1 + k2 * e1, eta * w2 + k2 * e2
+                norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                dirs[i, 0], dirs[i, 1], dirs[i, 2] = x0 / norm, x1 / norm, x2 / norm
+            else:
+                k2 = 2.0 * (w0 * e0 + w1 * e1 + w2 * e2)
+                dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * e0, w1 - k2 * e1, w2 - k2 * e2
+        # Crossing puts the path on the far side of the surface.
+        side = -eps if cross else eps
+        pos[i, 0], pos[i, 1], pos[i, 2] = h0 + f0 * side, h1 + f1 * side, h2 + f2 * side
+        crossed[i] = cross
+        to_front[i] = cos_n > 0
+        state[i] = CROSSED_NULL if kd == NULL else COLLIDED
+    return nph - lo
+
+
+@_jit
+def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounces,
+                  roulette_after, ledger, alive):
+    """Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play
+    Russian roulette on the throughput relative to the emitted power; `alive` says which
+    paths go on."""
+    for i in range(lo, hi):
+        if state[i] == ESCAPED:
+            alive[i] = False
+            continue
+        live = True
+        if state[i] == COLLIDED:
+            bounce[i] += 1
+            if bounce[i] > max_bounces:
+                for c in range(3):
+                    _book(ledger, chunk, L_TRUNCATED, c, power[i, c])
+                live = False
+            elif bounce[i] >= roulette_after:
+                pmax = max(power[i, 0], max(power[i, 1], power[i, 2]))
+                q = pmax / initial_max[i]
+                q = 0.0 if math.isnan(q) else min(max(q, 0.0), 1.0)
+                if u[i, 5] >= q:
+                    for c in range(3):
+                        _book(ledger, chunk, L_ROULETTE, c, power[i, c])
+                    live = False
+                elif q < 1.0:
+                    for c in range(3):
+                        old = power[i, c]
+                        power[i, c] = old / q
+                        _book(ledger, chunk, L_ROULETTE, c, -(power[i, c] - old))
+        if live:
+            live = power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0
+        alive[i] = live
