@@ -51,9 +51,10 @@ def trace_camera(prepared: PreparedScene, jitter: tuple[float, float], *,
                  surface_radius: float = 0.0, march_grids: bool = True) -> CameraFrame:
     """Trace the pixel rays of a pass (from `camera`, default the scene's): media, first
     surfaces, the ray-marched optical depth of grid media (samples shifted by `march_offset`
-    of a step; skipped when neither `march_grids` nor `shade_surfaces` asks for it), and (unless another stage shades them) direct surface light (its shadow
-    rays marched through grid media with phase `shadow_offset`) plus the indirect light of
-    `surface_photons` gathered with radius `surface_radius`."""
+    of a step; skipped when neither `march_grids` nor `shade_surfaces` asks for it), and
+    (unless another stage shades them) direct surface light (its shadow rays marched through
+    grid media with phase `shadow_offset`) plus the indirect light of `surface_photons`
+    gathered with radius `surface_radius`."""
     cam = prepared.camera if camera is None else camera
     media = prepared.media
     directions = cam.pixel_directions(jitter)

@@ -58,7 +58,9 @@ class GpuBackend:
     needs_points = False  # True for bp2d
 
     def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None, *,
-                 estimator: str = "bb1d") -> None:
+                 estimator: str = "bb1d", shaders: ShaderLibrary | None = None) -> None:
+        """`shaders`: a library whose compiled programs outlive this backend (the viewer's,
+        so a camera move compiles nothing); default a library of its own."""
         chosen = registry.check_supported(estimator, prepared.media, "gpu")  # before any GL
         self.estimator = estimator
         self.blur_dimension = chosen.dimension
@@ -67,7 +69,7 @@ class GpuBackend:
         self.owns_context = ctx is None
         self.ctx = create_headless() if ctx is None else ctx
         cam = prepared.camera
-        self.shaders = ShaderLibrary()
+        self.shaders = ShaderLibrary() if shaders is None else shaders
         self.target = PassTarget(self.ctx, cam.width, cam.height)
         self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
         self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \

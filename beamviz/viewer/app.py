@@ -235,16 +235,14 @@ class ViewerApp:
             return self.renderer
         if self.renderer is not None:
             self._release_renderer()
-        self.renderer = Renderer(result.prepared, GpuBackend(result.prepared, self.ctx))
+        # The viewer's shader library keeps the programs compiled across progressions.
+        self.renderer = Renderer(result.prepared,
+                                 GpuBackend(result.prepared, self.ctx, shaders=self.shaders))
         self.renderer_generation = result.generation
         return self.renderer
 
     def _release_renderer(self) -> None:
-        backend = self.renderer.backend
-        backend.close()
-        shaders = getattr(backend, "shaders", None)
-        if shaders is not None:
-            shaders.clear()  # its programs: this context outlives many backends
+        self.renderer.backend.close()
         self.renderer = None
 
     def _frame(self) -> None:
