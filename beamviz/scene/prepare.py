@@ -307,8 +307,16 @@ def _light_table(scene: m.Scene) -> LightTable:
 _KIND = {m.NullMaterial: NULL, m.Diffuse: DIFFUSE, m.Mirror: MIRROR, m.Dielectric: DIELECTRIC}
 
 
-def prepare(scene: m.Scene) -> PreparedScene:
-    """Derive every render-time value from `scene` (see the module docstring)."""
+def prepare(scene: m.Scene, *, reuse: PreparedScene | None = None) -> PreparedScene:
+    """Derive every render-time value from `scene` (see the module docstring).
+
+    With `reuse` (a scene prepared before) whose world is `scene`'s (`same_world`: only the
+    camera, the film or the render settings changed, as on a viewer camera move), its
+    tables and ray engine are kept and only the view-dependent values are made again; the
+    result equals a fresh `prepare(scene)`.
+    """
+    if reuse is not None and same_world(reuse.scene, scene):
+        return _place_view(reuse, scene)
     media = _media_table(scene)
     names = {name: i for i, name in enumerate(media.names)}
     base_dir = Path(scene.base_dir)
@@ -354,22 +362,35 @@ def prepare(scene: m.Scene) -> PreparedScene:
         box_of=np.array(col[6], int),
     )
     media = _shape_bounds(media, surfaces, triangles, tri_surface)
-    camera = PinholeCamera.from_scene(scene.camera, scene.film)
-    lights = _light_table(scene)
+    world = PreparedScene(
+        scene=scene, camera=PinholeCamera.from_scene(scene.camera, scene.film), media=media,
+        surfaces=surfaces, lights=_light_table(scene), triangles=triangles,
+        triangle_normal=normals, triangle_surface=tri_surface, bounds=(np.zeros(3),) * 2,
+        ray_epsilon=0.0, camera_medium=VACUUM, engine=RayEngine(triangles),
+    )
+    return _place_view(world, scene)
 
-    points = [camera.position[None], lights.position]
-    if len(triangles):
-        points.append(triangles.reshape(-1, 3))
+
+def same_world(a: m.Scene, b: m.Scene) -> bool:
+    """Whether two scenes differ at most in the camera, the film and the render settings:
+    what `prepare(b, reuse=prepare(a))` may keep (the ray engine and every table)."""
+    return replace(a, camera=b.camera, film=b.film, render=b.render) == b
+
+
+def _place_view(world: PreparedScene, scene: m.Scene) -> PreparedScene:
+    """`world` (its tables and ray engine) seen from `scene`'s camera: the camera, the
+    bounds of geometry, lights and camera, the ray epsilon they scale, and the media at the
+    lights and at the camera."""
+    camera = PinholeCamera.from_scene(scene.camera, scene.film)
+    points = [camera.position[None], world.lights.position]
+    if len(world.triangles):
+        points.append(world.triangles.reshape(-1, 3))
     allpts = np.concatenate(points)
     lo, hi = allpts.min(0), allpts.max(0)
     extent = float(np.linalg.norm(hi - lo)) or 1.0
-    prepared = PreparedScene(
-        scene=scene, camera=camera, media=media, surfaces=surfaces, lights=lights,
-        triangles=triangles, triangle_normal=normals, triangle_surface=tri_surface,
-        bounds=(lo, hi), ray_epsilon=1e-5 * extent,
-        camera_medium=VACUUM, engine=RayEngine(triangles),
-    )
-    light_media = prepared.medium_at(lights.position)
-    lights = replace(lights, medium=light_media)
+    prepared = replace(world, scene=scene, camera=camera, bounds=(lo, hi),
+                       ray_epsilon=1e-5 * extent, camera_medium=VACUUM)
+    lights = replace(prepared.lights, medium=prepared.medium_at(prepared.lights.position))
+    prepared = replace(prepared, lights=lights)
     cam_medium = int(prepared.medium_at(camera.position[None])[0])
-    return replace(prepared, lights=lights, camera_medium=cam_medium)
+    return replace(prepared, camera_medium=cam_medium)

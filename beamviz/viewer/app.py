@@ -61,6 +61,18 @@ def shoot_for_gpu(prepared: PreparedScene, pass_index: int) -> ShotPass:
     return shoot_for_pass(prepared, pass_index, needs_points=GpuBackend.needs_points)
 
 
+class ViewPreparer:
+    """`prepare` for the worker's progressions: a camera move, a film resize or a change of
+    α or photons per pass keeps the last scene's tables and ray engine (`prepare(reuse=)`)."""
+
+    def __init__(self) -> None:
+        self.last: PreparedScene | None = None
+
+    def __call__(self, scene: m.Scene) -> PreparedScene:
+        self.last = prepare(scene, reuse=self.last)
+        return self.last
+
+
 def _next_free_stem(folder: Path, stem: str) -> Path:
     for n in range(1, 100_000):
         base = folder / f"{stem}-view-{n:03d}"
@@ -99,7 +111,7 @@ class ViewerApp:
             raise
         self.renderer: Renderer | None = None
         self.renderer_generation = 0
-        self.worker = ShooterWorker(prepare, shoot_for_gpu, notify=self.window.wake,
+        self.worker = ShooterWorker(ViewPreparer(), shoot_for_gpu, notify=self.window.wake,
                                     max_passes=max_passes)
         self.quit = False
         self._dirty = True  # something changed since the last frame
