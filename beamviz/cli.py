@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--beams-per-pass", type=_beam_count)
     view.add_argument("--zoom", type=_positive_int, help="window pixels per film pixel")
     view.add_argument("--max-passes", type=_positive_int)
+    view.add_argument("--preview-divisor", type=_positive_int, default=2,
+                      help="while the camera moves, render a film this many times smaller "
+                           "each way (1: always full resolution; default 2)")
 
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
     bench.add_argument("scene", type=Path, nargs="?", help="default: the bundled spotlight_fog")
@@ -390,7 +393,8 @@ def _view(args: argparse.Namespace) -> int:
 
     return run_viewer(args.scene, width=args.width, height=args.height, script=args.script,
                       save_dir=args.save_dir, beams_per_pass=args.beams_per_pass,
-                      zoom=args.zoom, max_passes=args.max_passes)
+                      zoom=args.zoom, max_passes=args.max_passes,
+                      preview_divisor=args.preview_divisor)
 
 
 def _compare(args: argparse.Namespace) -> int:

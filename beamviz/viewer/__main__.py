@@ -25,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--zoom", type=int, help="window pixels per film pixel")
     parser.add_argument("--max-passes", type=int, help="stop shooting after this many passes")
     parser.add_argument("--hidden", action="store_true", help="do not show the window")
+    parser.add_argument("--preview-divisor", type=int, default=2,
+                        help="while the camera moves, render a film this many times smaller "
+                             "each way (1: always full resolution; default 2)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     from beamviz.viewer.app import run_viewer
@@ -32,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run_viewer(args.scene, width=args.width, height=args.height, script=args.script,
                           save_dir=args.save_dir, beams_per_pass=args.beams_per_pass,
-                          zoom=args.zoom, max_passes=args.max_passes, visible=not args.hidden)
+                          zoom=args.zoom, max_passes=args.max_passes, visible=not args.hidden,
+                          preview_divisor=args.preview_divisor)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
         return EXIT_INPUT

@@ -38,7 +38,13 @@ from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE, load_scene
 from beamviz.scene.prepare import PreparedScene, prepare
 from beamviz.shoot.shooter import ShotPass
-from beamviz.viewer.controller import DEFAULT_GAMMA, PassTiming, ViewerController, view_of
+from beamviz.viewer.controller import (
+    DEFAULT_GAMMA,
+    PREVIEW_DIVISOR,
+    PassTiming,
+    ViewerController,
+    view_of,
+)
 from beamviz.viewer.display import DisplayPass
 from beamviz.viewer.font import font_atlas
 from beamviz.viewer.overlay import OverlayPass, compose
@@ -86,10 +92,10 @@ class ViewerApp:
 
     def __init__(self, scene: m.Scene, *, save_dir: Path, events: Sequence[ScriptEvent] = (),
                  zoom: int | None = None, visible: bool = True,
-                 max_passes: int | None = None) -> None:
+                 max_passes: int | None = None, preview_divisor: int = PREVIEW_DIVISOR) -> None:
         from beamviz.viewer.window import Window  # glfw only once a window is wanted
 
-        self.controller = ViewerController(scene, zoom=zoom)
+        self.controller = ViewerController(scene, zoom=zoom, preview_divisor=preview_divisor)
         self.save_dir = save_dir
         self.player = ScriptPlayer(list(events))
         self.max_passes = max_passes
@@ -127,6 +133,7 @@ class ViewerApp:
                 self._play_script()
                 if self.quit or self.window.should_close:
                     break
+                self._dirty |= self.controller.settle()
                 self._sync_worker()
                 did_pass = self._accumulate()
                 if did_pass or self._dirty or self._since_frame() >= IDLE_WAIT_S:
@@ -167,7 +174,7 @@ class ViewerApp:
         p = self.player
         if p.finished or self._resize_target is not None:
             return False
-        return p.events[p.position].after_pass <= self.controller.progress.passes
+        return p.events[p.position].after_pass <= self.controller.full_passes
 
     def _play_script(self) -> None:
         c = self.controller
@@ -180,7 +187,7 @@ class ViewerApp:
                       f"it is {c.framebuffer[0]}x{c.framebuffer[1]}", file=sys.stderr)
             self._resize_target = None
         while (not self.quit and not self.window.should_close
-               and (event := self.player.due(c.progress.passes)) is not None):
+               and (event := self.player.due(c.full_passes)) is not None):
             action, value = event.action, event.value
             self._dirty = True
             if action == "key":
@@ -288,6 +295,9 @@ class ViewerApp:
         camera, film, settings, passes), named <scene>-view-NNN.* in the save folder."""
         c = self.controller
         r = self.renderer
+        if c.preview:
+            c.status = "the camera is moving: saves are made at full resolution once it rests"
+            return []
         if r is None or self.renderer_generation != c.generation or r.average.passes == 0:
             c.status = "nothing to save yet: no pass of this view has finished"
             return []
@@ -345,7 +355,8 @@ def _check_size(value: int | None, flag: str) -> None:
 def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None = None,
                script: Path | None = None, save_dir: Path = Path("."),
                beams_per_pass: int | None = None, zoom: int | None = None,
-               max_passes: int | None = None, visible: bool = True) -> int:
+               max_passes: int | None = None, visible: bool = True,
+               preview_divisor: int = PREVIEW_DIVISOR) -> int:
     """Open the interactive viewer on `scene_path`; return the exit status.
 
     Parameters
@@ -360,6 +371,8 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     zoom : window pixels per film pixel (default: enough for a window ≥ 512 pixels wide).
     max_passes : stop shooting after this many passes of a view (default: never).
     visible : False opens a hidden window (the loop, input and saving work the same).
+    preview_divisor : while the camera moves, passes render a film this many times smaller
+        each way, back to full resolution once it rests (1: always full resolution).
 
     Returns
     -------
@@ -374,7 +387,7 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     _check_size(width, "--width")
     _check_size(height, "--height")
     for value, flag in ((beams_per_pass, "--beams-per-pass"), (zoom, "--zoom"),
-                        (max_passes, "--max-passes")):
+                        (max_passes, "--max-passes"), (preview_divisor, "--preview-divisor")):
         if value is not None and value < 1:
             raise BeamvizInputError(f"{flag} must be ≥ 1, got {value}")
     save_dir = Path(save_dir)
@@ -389,7 +402,7 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     events = load_script(script) if script is not None else []
     try:
         app = ViewerApp(scene, save_dir=save_dir, events=events, zoom=zoom, visible=visible,
-                        max_passes=max_passes)
+                        max_passes=max_passes, preview_divisor=preview_divisor)
     except GpuUnavailable as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
         return EXIT_NO_DISPLAY

@@ -10,6 +10,14 @@ Restart rule: anything that changes the passes themselves -- the camera, the fil
 the beams per pass -- increments `generation` and starts the progression again at pass 1
 with the initial radius r_1. Exposure, gamma and the overlays only change how the running
 average is displayed, so they never restart it.
+
+Preview while the camera moves: a camera input starts a *preview* progression on a film
+`preview_divisor` times smaller each way (as DCC viewports do), so passes keep coming while
+the user drags; once no camera input has come for REST_S seconds, `settle()` restarts at
+full resolution. A full-resolution progression is exactly the one a headless render of the
+same view computes; previews are never saved, and scripted events count only
+full-resolution passes (`full_passes`), so a script sees the same images whatever the
+machine's speed.
 """
 
 from __future__ import annotations
@@ -38,6 +46,8 @@ BEAMS_RANGE = (1, 10_000_000)
 DEFAULT_GAMMA = 2.2  # with this gamma the display is exactly the sRGB PNG preview tonemap
 MIN_WINDOW_WIDTH = 512  # the default zoom makes the window at least this wide
 FPS_WINDOW_S = 2.0  # the fps shown counts the frames of the last this many seconds
+PREVIEW_DIVISOR = 2  # film side divisor of the preview while the camera moves (1: off)
+REST_S = 0.3  # no camera input for this long: back to full resolution
 
 #: (keys, what they do), for the help overlay and docs/viewer.md.
 HELP: tuple[tuple[str, str], ...] = (
@@ -110,9 +120,12 @@ class ViewerController:
     """State, input handling and overlay text of the viewer (see the module docstring)."""
 
     def __init__(self, scene: m.Scene, *, zoom: int | None = None,
-                 clock=time.perf_counter) -> None:
+                 preview_divisor: int = PREVIEW_DIVISOR, clock=time.perf_counter) -> None:
         self.base = scene
         self.clock = clock
+        self.preview_divisor = max(int(preview_divisor), 1)
+        self.preview = False  # the current progression is a reduced-film preview
+        self.moved_at = 0.0  # clock of the last camera input
         self.zoom = zoom or default_zoom(scene.film.width)
         self.camera = ViewCamera.from_scene(scene.camera)
         self.film = (scene.film.width, scene.film.height)
@@ -140,11 +153,39 @@ class ViewerController:
     def scene(self) -> m.Scene:
         """The authored scene of the current progression (camera, film and settings applied)."""
         render = replace(self.base.render, alpha=self.alpha, beams_per_pass=self.beams_per_pass)
+        width, height = self.film_of_progression
         return replace(self.base, camera=self.camera.to_scene(),
-                       film=m.Film(width=self.film[0], height=self.film[1]), render=render)
+                       film=m.Film(width=width, height=height), render=render)
 
-    def restart(self, reason: str) -> None:
+    @property
+    def film_of_progression(self) -> tuple[int, int]:
+        """The film the current progression renders: the full film, or the preview's."""
+        if not self.preview:
+            return self.film
+        d = self.preview_divisor
+        return (max(self.film[0] // d, 1), max(self.film[1] // d, 1))
+
+    @property
+    def full_passes(self) -> int:
+        """Passes accumulated at full resolution in the current progression (0 in a preview)."""
+        return 0 if self.preview else self.progress.passes
+
+    def settle(self) -> bool:
+        """Back to full resolution once the camera has rested REST_S; True if it restarted."""
+        if self.preview and self.clock() - self.moved_at >= REST_S:
+            self.preview = False
+            self.restart("camera at rest: full resolution")
+            return True
+        return False
+
+    def camera_moved(self, reason: str) -> None:
+        """A camera input: restart, as a reduced-film preview where one is on."""
+        self.moved_at = self.clock()
+        self.restart(reason, preview=self.preview_divisor > 1)
+
+    def restart(self, reason: str, *, preview: bool = False) -> None:
         """Start the progression again at pass 1 (with r_1); older worker results go stale."""
+        self.preview = preview
         self.generation += 1
         self.restarts += 1
         self.restart_reason = reason
@@ -185,7 +226,7 @@ class ViewerController:
                 self.restart("beams per pass")
         elif name == "R":
             self.camera = ViewCamera.from_scene(self.base.camera)
-            self.restart("camera reset")
+            self.camera_moved("camera reset")
         elif name == "S":
             return "save"
         elif name in ("ESCAPE", "Q"):
@@ -195,7 +236,7 @@ class ViewerController:
             right = {"RIGHT": fly, "LEFT": -fly}.get(name, 0.0)
             up = {"PAGE_UP": fly, "PAGE_DOWN": -fly}.get(name, 0.0)
             cam.fly(forward, right, up)
-            self.restart("camera fly")
+            self.camera_moved("camera fly")
         return None
 
     def drag(self, dx: float, dy: float, button: str = "left",
@@ -207,21 +248,21 @@ class ViewerController:
         if button == "right" or (button == "left" and "shift" in mods):
             mpp = cam.metres_per_pixel(self.window_height)
             cam.pan(-dx * mpp, dy * mpp)  # the scene follows the mouse
-            self.restart("camera pan")
+            self.camera_moved("camera pan")
         elif button == "middle":
             cam.dolly(math.exp(dy * DOLLY_PER_PIXEL))
-            self.restart("camera dolly")
+            self.camera_moved("camera dolly")
         elif "ctrl" in mods:
             cam.look(-dx * ORBIT_RADIANS_PER_PIXEL, -dy * ORBIT_RADIANS_PER_PIXEL)
-            self.restart("camera look")
+            self.camera_moved("camera look")
         else:
             cam.orbit(-dx * ORBIT_RADIANS_PER_PIXEL, -dy * ORBIT_RADIANS_PER_PIXEL)
-            self.restart("camera orbit")
+            self.camera_moved("camera orbit")
 
     def scroll(self, offset: float) -> None:
         if offset:
             self.camera.dolly(math.exp(-offset * DOLLY_PER_SCROLL))
-            self.restart("camera dolly")
+            self.camera_moved("camera dolly")
 
     def resize(self, width: int, height: int) -> None:
         """The window framebuffer is now width × height pixels: the film follows (÷ zoom)."""
@@ -293,9 +334,11 @@ class ViewerController:
         elapsed = self.clock() - p.started
         radius = p.radius if p.passes else self.base.render.radius  # r_1 before pass 1
         name = Path(self.base.source).stem
+        preview = (f"  preview 1/{self.preview_divisor} ({self.film_of_progression[0]}x"
+                   f"{self.film_of_progression[1]})" if self.preview else "")
         lines = [
-            f"beamviz view {name}  film {self.film[0]}x{self.film[1]}  zoom {self.zoom}  "
-            f"[H: help]",
+            f"beamviz view {name}  film {self.film[0]}x{self.film[1]}{preview}  "
+            f"zoom {self.zoom}  [H: help]",
             f"pass GPU {p.passes}  CPU {p.cpu_passes}   generation {self.generation} "
             f"({self.restart_reason})",
             f"photons/pass {self.beams_per_pass}  beams/pass {p.beams_last}  "
@@ -325,6 +368,7 @@ class ViewerController:
             "generation": self.generation,
             "restarts": self.restarts,
             "restart_reason": self.restart_reason,
+            "preview": self.preview,
             "passes": p.passes,
             "cpu_passes": p.cpu_passes,
             "beams_total": p.beams_total,

@@ -168,7 +168,10 @@ def test_reset_key_returns_to_the_scene_camera(viewer) -> None:
     cam = load_scene(SCENE).camera
     assert state["camera"]["position"] == list(cam.position)
     assert state["camera"]["look_at"] == list(cam.look_at)
-    assert state["generation"] == 5 and state["restart_reason"] == "camera reset"
+    # Scroll, fly and pan restart (2, 3, 4, previews); R waits for a full-resolution pass,
+    # so the camera first rests (5), then R restarts (6).
+    assert state["generation"] == 6 and state["restart_reason"] == "camera reset"
+    assert state["preview"]
 
 
 @pytest.mark.parametrize("ending", [{"close": True}, {"key": "ESCAPE"}])

@@ -184,3 +184,46 @@ def test_snapshot_round_trips_to_the_scene_it_renders(controller) -> None:
     view = controller.snapshot()
     assert scene_with_view(controller.base, view) == controller.scene()
     assert view["generation"] == 4 and view["restarts"] == 3
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_a_moving_camera_previews_at_reduced_film_then_returns_to_full():
+    from beamviz.viewer.controller import REST_S
+
+    scene = load_scene(SCENE)
+    scene = replace(scene, film=replace(scene.film, width=81, height=40))
+    clock = _Clock()
+    c = ViewerController(scene, preview_divisor=2, clock=clock)
+    assert (c.scene().film.width, c.scene().film.height) == (81, 40) and not c.preview
+    c.drag(10, 0)
+    assert c.preview and c.generation == 2
+    assert (c.scene().film.width, c.scene().film.height) == (40, 20)
+    c.pass_done(1, photons=1, beams=1, radius=0.1, timing=PassTiming(0, 0, 0, 0))
+    assert c.full_passes == 0  # scripts wait for full-resolution passes only
+    clock.now += 0.5 * REST_S
+    c.drag(0, 5)
+    clock.now += 0.9 * REST_S
+    assert not c.settle() and c.preview  # the second drag restarted the rest clock
+    clock.now += 0.2 * REST_S
+    assert c.settle() and not c.preview
+    assert c.generation == 4 and c.restart_reason == "camera at rest: full resolution"
+    assert (c.scene().film.width, c.scene().film.height) == (81, 40)
+    assert not c.settle()  # at rest nothing restarts again
+
+
+def test_settings_restarts_are_full_resolution_and_previews_can_be_off():
+    scene = load_scene(SCENE)
+    c = ViewerController(scene, preview_divisor=2, clock=_Clock())
+    c.drag(3, 3)
+    c.key("A")  # α restarts at full resolution, at once
+    assert not c.preview
+    off = ViewerController(scene, preview_divisor=1, clock=_Clock())
+    off.scroll(1.0)
+    assert not off.preview and off.scene().film == scene.film
