@@ -28,6 +28,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import dataclasses
+import tracemalloc
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,7 @@ from beamviz.gpu.passes.surfaces import (
     REGION_RECORD_DTYPE,
     TRIANGLE_RECORD_DTYPE,
     SurfacePass,
+    _polytope,
     medium_regions,
 )
 from beamviz.gpu.shaders import ShaderLibrary
@@ -475,6 +477,40 @@ def test_opaque_boundaries_add_no_region() -> None:
     regions, reason = medium_regions(prepare(spotlight_fog()))
     assert reason is None
     assert [r.label for r in regions] == ["medium[0].box"]
+
+
+def test_region_search_memory_does_not_grow_with_the_square_of_the_tessellation() -> None:
+    # spotlight_fog's sphere has 5120 faces (7680 corners after sharing): checking every
+    # corner against every face plane at once took a 5120 x 15360 float64 table (629 MB,
+    # most of the GPU backend's peak). Blocked, the search stays within a few blocks.
+    prepared = prepare(spotlight_fog())
+    assert int(np.sum(prepared.triangle_surface == 1)) == 5120
+    tracemalloc.start()
+    try:
+        medium_regions(prepared)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20, f"{peak / 2**20:.0f} MB"
+
+
+def test_polytope_rejects_a_dented_sphere() -> None:
+    # The blocked convexity check must still see one corner pushed inward: the faces around
+    # it then have corners outside their neighbours' planes.
+    tris, normals = _icosphere_faces()
+    center = np.zeros(3)
+    assert not isinstance(_polytope(tris, normals, center, "shape[0]"), str)
+    corner = tris[0, 0].copy()
+    dented = np.where(np.all(tris == corner, axis=2)[..., None], 0.8 * corner, tris)
+    reason = _polytope(dented, normals, center, "shape[0]")
+    assert isinstance(reason, str) and "convex" in reason
+
+
+def _icosphere_faces() -> tuple[np.ndarray, np.ndarray]:
+    prepared = prepare(spotlight_fog())
+    mask = prepared.triangle_surface == 1
+    center = np.array([0.15, 1.3, 0.0])
+    return prepared.triangles[mask] - center, prepared.triangle_normal[mask]
 
 
 # ------------------------------------------------------------------------------------------

@@ -173,6 +173,9 @@ CUBE_FACES = (
 )
 CUBE_ATLAS = (3, 2)  # tiles across, tiles up
 
+#: Entries of one block of the convexity check in `_polytope` (8 MB of float64).
+_POLYTOPE_BLOCK = 1 << 20
+
 _LABEL_RE = re.compile(r"^(shape|medium)\[(\d+)\]")
 
 
@@ -263,11 +266,19 @@ def _polytope(
     triangles are not one."""
     rel = tris - center
     offsets = np.einsum("tc,tc->t", normals, rel[:, 0])
-    vertices = rel.reshape(-1, 3)
+    vertices = np.unique(rel.reshape(-1, 3), axis=0)  # a mesh's corners are shared
     radius = float(np.linalg.norm(vertices, axis=1).max())
     tol = 1e-9 * radius
-    if np.any(offsets <= 0) or np.any(vertices @ normals.T > offsets[None, :] + tol):
-        return f"{label} does not bound a convex solid around its centre"
+    not_convex = f"{label} does not bound a convex solid around its centre"
+    if np.any(offsets <= 0):
+        return not_convex
+    # Every corner inside every face's plane, checked a block of planes at a time: the whole
+    # (corners x planes) table of a 5120-face icosphere would be 600 MB at once.
+    block = max(1, _POLYTOPE_BLOCK // len(vertices))
+    for first in range(0, len(normals), block):
+        planes = slice(first, first + block)
+        if np.any(vertices @ normals[planes].T > offsets[None, planes] + tol):
+            return not_convex
     return np.concatenate([normals, offsets[:, None]], axis=1), radius * (1.0 + 1e-5)
 
 
