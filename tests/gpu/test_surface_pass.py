@@ -40,6 +40,8 @@ import pytest
 from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.gpu.passes.surfaces import (
+    CUBE_ATLAS,
+    FOOTPRINT_RAYS,
     LIGHT_RECORD_DTYPE,
     MAP_CUBE,
     MAP_ORTHOGRAPHIC,
@@ -48,10 +50,14 @@ from beamviz.gpu.passes.surfaces import (
     REGION_BOX,
     REGION_POLYTOPE,
     REGION_RECORD_DTYPE,
+    SHADOW_MAX_RESOLUTION,
+    SHADOW_MIN_RESOLUTION,
+    TEXELS_PER_PIXEL,
     TRIANGLE_RECORD_DTYPE,
     SurfacePass,
     _polytope,
     medium_regions,
+    shadow_map_resolution,
 )
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures
@@ -275,20 +281,29 @@ class Comparison:
     gpu_radiance: np.ndarray  # (H, W, 4)
     shadow_modes: tuple[int, ...]
     region_kinds: tuple[int, ...]
+    shadow_resolutions: tuple[int, ...] = ()
 
     @property
     def cpu_distance(self) -> np.ndarray:
-        return self.frame.walk.end_t.reshape(HEIGHT, WIDTH)
+        cam = self.prepared.camera
+        return self.frame.walk.end_t.reshape(cam.height, cam.width)
 
     @property
     def cpu_radiance(self) -> np.ndarray:
-        return self.frame.surface.reshape(HEIGHT, WIDTH, 3)
+        cam = self.prepared.camera
+        return self.frame.surface.reshape(cam.height, cam.width, 3)
 
 
-def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, name: str) -> Comparison:
-    prepared = prepare(SCENES[name]())
+def render_both(
+    ctx: moderngl.Context, shaders: ShaderLibrary, name: str, film: Film | None = None
+) -> Comparison:
+    """Render scene `name` by the pass and by the CPU, on its film or on `film`."""
+    scene = SCENES[name]()
+    if film is not None:
+        scene = dataclasses.replace(scene, film=film)
+    prepared = prepare(scene)
     frame = trace_camera(prepared, JITTER)
-    camera_textures = CameraTextures(ctx, WIDTH, HEIGHT)
+    camera_textures = CameraTextures(ctx, prepared.camera.width, prepared.camera.height)
     surface_pass = SurfacePass(ctx, shaders, prepared)
     try:
         assert surface_pass.supported, surface_pass.unsupported_reason
@@ -299,11 +314,12 @@ def render_both(ctx: moderngl.Context, shaders: ShaderLibrary, name: str) -> Com
         radiance = surface_pass.read_radiance().copy()
         modes = tuple(s.mode for s in surface_pass.shadow_maps)
         kinds = tuple(r.kind for r in surface_pass.regions)
+        resolutions = tuple(s.resolution for s in surface_pass.shadow_maps)
     finally:
         ctx.detect_framebuffer(0).use()
         surface_pass.release()
         camera_textures.release()
-    return Comparison(name, prepared, frame, distance, radiance, modes, kinds)
+    return Comparison(name, prepared, frame, distance, radiance, modes, kinds, resolutions)
 
 
 def _neighbours_differ(mask_or_values: np.ndarray, differ) -> np.ndarray:
@@ -360,7 +376,7 @@ def lit_by_light(
         single = dataclasses.replace(prepared, lights=one)
         radiance = direct_radiance(single, points, w.end_triangle, frame.directions)
         masks.append(radiance.max(axis=1) > 0)
-    return np.stack(masks, axis=1).reshape(HEIGHT, WIDTH, -1)
+    return np.stack(masks, axis=1).reshape(cam.height, cam.width, -1)
 
 
 @dataclasses.dataclass
@@ -454,6 +470,71 @@ def test_radiance_alpha_marks_seen_surfaces(
     seen = comparison.gpu_distance < 0.5 * FAR
     assert np.array_equal(alpha == 1.0, seen)
     assert np.all(alpha[~seen] == 0.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Shadow maps sized from the film
+
+
+def test_shadow_maps_follow_the_film(gpu_ctx: moderngl.Context, shaders: ShaderLibrary) -> None:
+    """Smaller films get smaller maps (a 64² film a smaller spot map than a 512² one), in
+    proportion to the film while neither is clamped (a receiver asks for texels in proportion
+    to its pixels per metre, and every film of at least FOOTPRINT_RAYS² samples the same pixel
+    rays), and each map is the size it says."""
+    sides = (32, 64, 128, 512)
+    for name in ("spotlight_fog", "point_box_fog"):
+        sizes = []
+        for side in sides:
+            prepared = prepare(dataclasses.replace(SCENES[name](), film=Film(side, side)))
+            surface_pass = SurfacePass(gpu_ctx, shaders, prepared)
+            try:
+                (smap,) = surface_pass.shadow_maps
+                cols, rows = CUBE_ATLAS if smap.mode == MAP_CUBE else (1, 1)
+                assert smap.texture.size == (cols * smap.resolution, rows * smap.resolution)
+                assert smap.resolution == shadow_map_resolution(prepared, 0)
+                sizes.append(smap.resolution)
+            finally:
+                surface_pass.release()
+        assert sizes == sorted(sizes), (name, sizes)
+        assert SHADOW_MIN_RESOLUTION <= sizes[0] < sizes[-1] <= SHADOW_MAX_RESOLUTION, sizes
+        for k in range(len(sides) - 1):
+            (a, b), (na, nb) = sides[k : k + 2], sizes[k : k + 2]
+            if a >= FOOTPRINT_RAYS and SHADOW_MIN_RESOLUTION < na and nb < SHADOW_MAX_RESOLUTION:
+                assert nb * a == na * b, (name, sizes)
+        if name == "spotlight_fog":
+            assert sizes[sides.index(64)] < sizes[sides.index(512)], sizes
+
+
+def test_spot_map_gives_its_texels_per_pixel_under_the_light() -> None:
+    # By hand, spotlight_fog on a 512² film: the floor under the spot, (0, 0, 0), is 2.4 m from
+    # the light, faces it (cos 1), and is seen from (0, 1, 4) at √17 m and cos 1/√17; a pixel
+    # there is √17 · 2 tan 20° / 512 / (1/√17) m wide and a texel 2 tan 20° · 2.4 m / N, so
+    # N ≥ 2.4 · 512 / 17 ≈ 72 texels give it one texel per pixel (TEXELS_PER_PIXEL asked).
+    prepared = prepare(dataclasses.replace(spotlight_fog(), film=Film(512, 512)))
+    assert shadow_map_resolution(prepared, 0) >= TEXELS_PER_PIXEL * 2.4 * 512 / 17
+
+
+def test_receiver_free_light_gets_the_floor() -> None:
+    # A spot aimed away from everything the camera sees needs no texels beyond the floor.
+    scene = spotlight_fog()
+    light = dataclasses.replace(scene.lights[0], direction=(0.0, 1.0, 0.0))
+    prepared = prepare(dataclasses.replace(scene, lights=(light,)))
+    assert shadow_map_resolution(prepared, 0) == SHADOW_MIN_RESOLUTION
+
+
+@pytest.mark.parametrize("name", ["spotlight_fog", "point_box_fog", "directional_sphere_medium"])
+def test_small_film_matches_cpu(
+    name: str, gl_ctx: moderngl.Context, gpu_ctx: moderngl.Context, shaders: ShaderLibrary
+) -> None:
+    # Half the comparison film: maps half as fine (or the floor), the same tolerances.
+    c = render_both(gl_ctx, shaders, name, Film(WIDTH // 2, HEIGHT // 2))
+    big = prepare(SCENES[name]())
+    assert c.shadow_resolutions[0] <= shadow_map_resolution(big, 0)
+    m = measure(c)
+    assert m.lit > 50, m
+    assert m.lit_within >= LIT_FRACTION, m
+    assert m.interior_mean_rel < RADIANCE_RTOL, m
+    assert m.interior_max_rel < RADIANCE_RTOL, m
 
 
 def test_sphere_medium_is_its_tessellation() -> None:

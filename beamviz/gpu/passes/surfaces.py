@@ -18,9 +18,10 @@ however deep the scene's overdraw).
 Shadow maps store the linear distance from the light to the nearest non-NULL surface (every
 diffuse, mirror or dielectric surface blocks, as the CPU's shadow rays do): a perspective map
 over a spot's cone, a cube (six 90° tiles in a 3 x 2 atlas) for a point light or a spot wider
-than `SPOT_CUBE_ANGLE`, an orthographic map over a directional light's aperture disk. The
-lookup uses a slope-scaled bias (passes/shadow_lookup.glsl), so shadows differ from the
-CPU's exact shadow rays only along their edges.
+than `SPOT_CUBE_ANGLE`, an orthographic map over a directional light's aperture disk. Each
+map's tiles are sized from the film and the light's seen receivers (`shadow_map_resolution`),
+not fixed. The lookup uses a slope-scaled bias (passes/shadow_lookup.glsl), so shadows differ
+from the CPU's exact shadow rays only along their edges.
 
 Light-leg transmittance is analytic per fragment: each medium boundary is a region (a box,
 or a convex polytope: a sphere's tessellation, which is what the CPU traces), and the
@@ -55,7 +56,7 @@ from beamviz.scene.prepare import (
     NULL,
     PreparedScene,
 )
-from beamviz.tracing import FAR
+from beamviz.tracing import FAR, walk
 
 __all__ = [
     "LIGHT_RECORD_DTYPE",
@@ -68,6 +69,7 @@ __all__ = [
     "ShadowMap",
     "SurfacePass",
     "medium_regions",
+    "shadow_map_resolution",
 ]
 
 # ---------------------------------------------------------------------------------------------
@@ -160,6 +162,22 @@ REGION_BOX, REGION_POLYTOPE = 0, 1
 #: Spots wider than this (half-angle, degrees) get a cube map: one perspective map over a
 #: cone this wide already spends most of its texels off-axis.
 SPOT_CUBE_ANGLE = 60.0
+
+#: Bounds of a shadow-map tile's side [texels] when the pass sizes it from the film (see
+#: `shadow_map_resolution`): the floor keeps some outline on films of a few pixels, the cap is
+#: the fixed size every map had before (a cube's 3 x 2 atlas of it is 100 MB of R32F).
+SHADOW_MIN_RESOLUTION = 64
+SHADOW_MAX_RESOLUTION = 2048
+#: Shadow-map texels per pixel footprint across a receiver. The shadow outline moves by up
+#: to half a texel, flipping the pixels whose sample lies that close to it: at 128² the
+#: spotlight_fog golden's relative RMSE against 2048² maps is 1.1e-2 at 1 texel per pixel
+#: (256² map), 5.3e-3 at 2 (512²) and 3.2e-4 at 4 (1024²), against its tolerance of 1e-3.
+TEXELS_PER_PIXEL = 4.0
+#: Camera rays per image side that sample the seen receivers for that estimate.
+FOOTPRINT_RAYS = 64
+#: Fraction of the sampled receivers that get at least one texel per pixel (the rest, seen
+#: at grazing angles from the light, would each ask for the cap).
+FOOTPRINT_QUANTILE = 0.95
 
 #: Cube faces: (forward, up) per face f = 2 * axis + (component < 0); the lookup in
 #: passes/shadow_lookup.glsl picks f by the major axis and reads the rows from `_cube_basis`.
@@ -426,6 +444,97 @@ def _corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     )
 
 
+def _map_mode(prepared: PreparedScene, light: int) -> int:
+    kind = int(prepared.lights.kind[light])
+    if kind == LIGHT_DIRECTIONAL:
+        return MAP_ORTHOGRAPHIC
+    cos_max = float(prepared.lights.cos_max[light])
+    if kind == LIGHT_SPOT and np.degrees(np.arccos(cos_max)) <= SPOT_CUBE_ANGLE:
+        return MAP_PERSPECTIVE
+    return MAP_CUBE
+
+
+def _map_scale(prepared: PreparedScene, light: int, mode: int) -> float:
+    """tan of the tile's half-angle (perspective, cube) or its half-width in m (ortho),
+    before the one-texel margin."""
+    if mode == MAP_ORTHOGRAPHIC:
+        return float(prepared.lights.aperture_radius[light])
+    if mode == MAP_PERSPECTIVE:
+        cos_max = float(prepared.lights.cos_max[light])
+        return float(np.sqrt(1.0 - cos_max * cos_max) / cos_max)
+    return 1.0
+
+
+def _seen_receivers(prepared: PreparedScene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Diffuse surface points the camera sees, sampled on a grid of at most FOOTPRINT_RAYS
+    pixel rays per side: points (N, 3), unit normals (N, 3), and each point's pixel
+    footprint [m] (the width one pixel covers there, across the camera ray)."""
+    cam = prepared.camera
+    nx, ny = min(cam.width, FOOTPRINT_RAYS), min(cam.height, FOOTPRINT_RAYS)
+    x, y = np.meshgrid((np.arange(nx) + 0.5) * cam.width / nx,
+                       (np.arange(ny) + 0.5) * cam.height / ny)
+    dirs = cam.directions_at(x.ravel(), y.ravel())
+    origins = np.broadcast_to(cam.position, dirs.shape)
+    start = np.full(len(dirs), prepared.camera_medium)
+    hits = walk(prepared, np.ascontiguousarray(origins), dirs, start)
+    seen = hits.end_triangle != MISS
+    seen[seen] = prepared.surfaces.kind[prepared.triangle_surface[hits.end_triangle[seen]]] \
+        == DIFFUSE
+    t = hits.end_t[seen]
+    points = cam.position + dirs[seen] * t[:, None]
+    normals = prepared.triangle_normal[hits.end_triangle[seen]]
+    # A pixel subtends 2 tan(fov/2) / H radians at the image centre (camera.directions_at).
+    cos_c = np.abs(np.einsum("nc,nc->n", normals, dirs[seen]))
+    pixel = t * (2.0 * cam.tan_half_fov / cam.height) / np.maximum(cos_c, 1e-3)
+    return points, normals, pixel
+
+
+def shadow_map_resolution(prepared: PreparedScene, light: int) -> int:
+    """Texels per side of light `light`'s shadow-map tile: enough for TEXELS_PER_PIXEL texels
+    per pixel over the diffuse receivers the film sees inside the light's map (FOOTPRINT_QUANTILE of
+    them), rounded up to a power of two and held to [SHADOW_MIN_RESOLUTION,
+    SHADOW_MAX_RESOLUTION].
+
+    A texel of a tile with N texels per side covers 2·scale·d/N across the light ray at light
+    distance d (perspective, cube; 2·scale/N orthographic); on the surface that is divided
+    by cos θ_light, a pixel's footprint by cos θ_camera. So a receiver asks for
+    N ≥ 2·scale·d / (cos θ_light · pixel footprint) per texel per pixel: a small film (big
+    pixels) or a light whose footprint fills little of the image gets a small map, where a
+    fixed size spent the same memory on a 64² film as on a 2048² one. A light whose seen
+    receivers all fall between the sampled rays covers less than one sample cell, i.e. at
+    most width / FOOTPRINT_RAYS pixels across, which the floor's texels already exceed.
+    The camera is the prepared scene's: the maps are built once, so a camera that later
+    moves closer (the viewer) sees coarser shadow edges.
+    """
+    points, normals, pixel = _seen_receivers(prepared)
+    lights = prepared.lights
+    mode = _map_mode(prepared, light)
+    scale = _map_scale(prepared, light, mode)
+    axis = lights.direction[light]
+    if mode == MAP_ORTHOGRAPHIC:
+        along = (points - lights.position[light]) @ axis
+        across = points - lights.position[light] - along[:, None] * axis
+        inside = (along > 0) & (np.linalg.norm(across, axis=1) <= scale)
+        to_light = np.broadcast_to(-axis, points.shape)
+        span = np.full(len(points), 2.0 * scale)
+    else:
+        rel = points - lights.position[light]
+        distance = np.linalg.norm(rel, axis=1)
+        to_light = -rel / np.maximum(distance, 1e-30)[:, None]
+        inside = distance > 0
+        if mode == MAP_PERSPECTIVE:
+            inside &= -to_light @ axis >= float(lights.cos_max[light])
+        span = 2.0 * scale * distance
+    cos_l = np.abs(np.einsum("nc,nc->n", normals, to_light))
+    need = span / (np.maximum(cos_l, 1e-3) * pixel)
+    need = need[inside]
+    if not len(need):
+        return SHADOW_MIN_RESOLUTION
+    texels = TEXELS_PER_PIXEL * float(np.quantile(need, FOOTPRINT_QUANTILE))
+    texels = 2 ** int(np.ceil(np.log2(max(texels, 1.0))))
+    return int(np.clip(texels, SHADOW_MIN_RESOLUTION, SHADOW_MAX_RESOLUTION))
+
+
 def _build_shadow_map(
     ctx: moderngl.Context,
     program: moderngl.Program,
@@ -437,17 +546,11 @@ def _build_shadow_map(
 ) -> ShadowMap:
     """Render light `light`'s map of `triangles` (T, 3, 3) float64 (see ShadowMap)."""
     lights = prepared.lights
-    kind = int(lights.kind[light])
     origin = lights.position[light]
     axis = lights.direction[light]
     corners = _corners(*prepared.bounds)
     extent = max(prepared.extent, 1e-6)
-    if kind == LIGHT_DIRECTIONAL:
-        mode = MAP_ORTHOGRAPHIC
-    elif kind == LIGHT_SPOT and np.degrees(np.arccos(lights.cos_max[light])) <= SPOT_CUBE_ANGLE:
-        mode = MAP_PERSPECTIVE
-    else:
-        mode = MAP_CUBE
+    mode = _map_mode(prepared, light)
     cols, rows = CUBE_ATLAS if mode == MAP_CUBE else (1, 1)
     resolution = int(min(resolution, max_texture // cols, max_texture // rows))
 
@@ -457,7 +560,7 @@ def _build_shadow_map(
     if mode == MAP_ORTHOGRAPHIC:
         along = (corners - origin) @ axis
         depth_range = max(float(along.max()), 0.0) * 1.01 + 1e-6 * extent
-        scale = float(lights.aperture_radius[light]) * margin
+        scale = _map_scale(prepared, light, mode) * margin
         rotation = _basis(axis, np.array([0.0, 1.0, 0.0]))
         projection = _orthographic(scale, depth_range)
         tiles = [(rotation, (0, 0))]
@@ -466,8 +569,7 @@ def _build_shadow_map(
         depth_range = float(np.linalg.norm(corners - origin, axis=1).max()) * 1.01 + 1e-6 * extent
         near = 1e-6 * depth_range
         if mode == MAP_PERSPECTIVE:
-            cos_max = float(lights.cos_max[light])
-            scale = float(np.sqrt(1.0 - cos_max * cos_max) / cos_max) * margin
+            scale = _map_scale(prepared, light, mode) * margin
             rotation = _basis(axis, np.array([0.0, 1.0, 0.0]))
             tiles = [(rotation, (0, 0))]
         else:
@@ -525,8 +627,9 @@ class SurfacePass:
     prepared
         The scene; its triangles, surfaces, lights and media are uploaded once.
     shadow_resolution
-        Texels per side of each shadow-map tile (a cube has six tiles); lowered if the map
-        would exceed the driver's largest texture.
+        Texels per side of each shadow-map tile (a cube has six tiles); by default each
+        light's is sized from the film (`shadow_map_resolution`). Lowered if the map would
+        exceed the driver's largest texture.
 
     Attributes
     ----------
@@ -548,14 +651,14 @@ class SurfacePass:
         shaders: ShaderLibrary,
         prepared: PreparedScene,
         *,
-        shadow_resolution: int = 2048,
+        shadow_resolution: int | None = None,
     ) -> None:
         if prepared.lights.count > MAX_LIGHTS:
             raise ValueError(
                 f"{prepared.scene.source}: {prepared.lights.count} lights exceed "
                 f"the surface pass's cap of {MAX_LIGHTS}"
             )
-        if shadow_resolution < 1:
+        if shadow_resolution is not None and shadow_resolution < 1:
             raise ValueError(f"shadow_resolution must be >= 1, got {shadow_resolution}")
         self.ctx = ctx
         self.prepared = prepared
@@ -644,7 +747,7 @@ class SurfacePass:
                     prepared,
                     i,
                     self.triangles,
-                    shadow_resolution,
+                    shadow_resolution or shadow_map_resolution(prepared, i),
                     max_texture,
                 )
                 for i in range(prepared.lights.count)
