@@ -7,10 +7,13 @@ the same run (machines are noisy; ratios travel better than seconds).
 - GPU: ms per pass and beams/s of the beam splat for several beam counts at the bench
   resolution, and the ratio to a plain additive pass drawing the same quads with a constant
   fragment (the fill-rate bound).
+- Memory: each report ends with the process's peak resident set size (`peak_rss_mb`).
 """
 
 from __future__ import annotations
 
+import resource
+import sys
 import time
 from dataclasses import dataclass, replace
 
@@ -96,6 +99,19 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
     return rows
 
 
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, MB (getrusage's ru_maxrss: KiB on
+    Linux, bytes on macOS). GL driver memory (llvmpipe's textures, JIT code) is native, so
+    tracemalloc would not see it; this does."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
+def _peak_line(scene: Scene, size: int) -> str:
+    return (f"Peak RSS of the run ({scene.source} at {size}×{size}): "
+            f"{peak_rss_mb():.0f} MB.")
+
+
 def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
     """Run every measurement and return a Markdown report."""
     scene = replace(scene, film=replace(scene.film, width=size, height=size))
@@ -120,6 +136,7 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
                      f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} |")
+    lines += ["", _peak_line(scene, size)]
     return "\n".join(lines)
 
 
@@ -158,4 +175,5 @@ def run_dsm_bench(scene: Scene, *, size: int, resolutions: list[int],
             gpu.close()
         lines.append(f"| {resolution}² | " + " | ".join(f"{e:.2%}" for e in errors)
                      + f" | {ms:.0f} |")
+    lines += ["", _peak_line(scene, size)]
     return "\n".join(lines)
