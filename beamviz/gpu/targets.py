@@ -76,7 +76,11 @@ class CameraTextures:
         # Only as many boundary layers as some pixel of this pass actually uses.
         used = np.flatnonzero(np.any(np.diff(walk.boundary_t, axis=1) > 0, axis=0))
         layers = int(used.max()) + 2 if len(used) else 1
-        tau = walk.cumulative_depth(sigma_t)[:, :layers]
+        # τ at the first `layers` boundaries is a prefix sum over their intervals alone, so
+        # the unused crossings need no (N, K, 3) temporaries (224 MB at 512² for K = 8).
+        used_walk = Walk(walk.boundary_t[:, :layers], walk.medium[:, :layers - 1],
+                         walk.end_t, walk.end_triangle)
+        tau = used_walk.cumulative_depth(sigma_t)
         packed = np.concatenate([walk.boundary_t[:, :layers, None], tau], axis=2)
         packed = packed.reshape(height, width, layers, 4).transpose(2, 0, 1, 3)[:, ::-1]
         if self.depth_layers is None or self.layers != layers:
