@@ -116,7 +116,8 @@ class GpuBackend:
                 self.grid.upload_light_maps(build_light_maps(
                     p.media, p.lights, base=s.dsm_resolution, slices=s.dsm_slices,
                     shrink=radius / s.radius,
-                    rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS)))
+                    rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS),
+                    max_texels=max(cam.width, cam.height)))
         if self.point_pass is not None:
             self.point_pass.upload(pack_points(
                 points if points is not None else PointBatch.concatenate([]), cam.position,

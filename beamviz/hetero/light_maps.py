@@ -6,7 +6,10 @@ distances up to the last grid exit: a point light's rays by latitude-longitude a
 its frame, a spot light's by a perspective square over its cone, a directional light's as
 parallel rays from a square over its aperture. Like the camera map (beamviz.hetero.dsm) each
 pass jitters the rays inside their texels and the marching phase, and the texels shrink with
-the radius, so the maps' filter bias vanishes as passes accumulate.
+the radius down to `max_texels` across (the film's longer side: a map finer than the pixels
+that read it adds memory and time per pass, not accuracy; the camera map stops at one texel
+per pixel too), so memory and time stay flat as passes accumulate. The slices are already
+bounded: their step never goes below the grid's half-voxel march step.
 """
 
 from __future__ import annotations
@@ -68,8 +71,11 @@ def light_rays(lights: LightTable, i: int, u: np.ndarray, v: np.ndarray
 
 
 def build_light_maps(media: MediaTable, lights: LightTable, *, base: int, slices: int,
-                     shrink: float, rng: np.random.Generator) -> tuple[LightMap, ...]:
+                     shrink: float, rng: np.random.Generator,
+                     max_texels: int | None = None) -> tuple[LightMap, ...]:
     texels = int(max(1, np.ceil(base / max(shrink, 1e-9))))
+    if max_texels is not None:
+        texels = max(min(texels, max_texels), 1)
     n_slices = int(max(1, np.ceil(slices / max(shrink, 1e-9))))
     maps = []
     for i in range(lights.count):

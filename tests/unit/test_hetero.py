@@ -115,3 +115,21 @@ def test_density_files_are_checked_without_pickle(tmp_path, array, phrase):
     with pytest.raises(SceneError) as err:
         scene_from_dict(_grid_dict(file="d.npy"), base_dir=tmp_path)
     assert phrase in err.value.problem, str(err.value)
+
+
+def test_light_maps_stop_refining_at_the_film(tmp_path):
+    """Their texels shrink with the radius down to max_texels across, so memory and time per
+    pass stay flat over thousands of passes; above the cap nothing changes."""
+    from beamviz.hetero.light_maps import build_light_maps
+
+    prepared = prepare(smoke_scene(tmp_path))
+    media, lights = prepared.media, prepared.lights
+
+    def maps(shrink, cap):
+        return build_light_maps(media, lights, base=8, slices=8, shrink=shrink,
+                                rng=np.random.default_rng(1), max_texels=cap)
+
+    capped = maps(0.01, 24)  # 800 texels across without the cap
+    assert all(m.tau.shape[1:] == (24, 24) for m in capped)
+    for free, bounded in zip(maps(0.5, None), maps(0.5, 24), strict=True):
+        np.testing.assert_array_equal(free.tau, bounded.tau)  # 16 < 24: untouched
