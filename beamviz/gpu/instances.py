@@ -22,23 +22,29 @@ INITIAL_CAPACITY = 4096  # records; the buffer doubles when a pass needs more
 
 
 class InstanceBuffer:
-    """Owns one program's instance buffer and vertex array.
+    """Owns one instance buffer and a vertex array on it per program that draws it.
 
     dtype : the record layout (beamviz.gpu.layouts); content : (program, buffer) -> the
     moderngl vertex-array content tuple of that layout (e.g. `beam_vertex_content`).
+    `program` is the default one; `programs` are further variants that draw the same
+    records (e.g. the beam pass's near-parallel draw), each with its own vertex array since
+    a variant may drop attributes.
     """
 
     def __init__(self, ctx: moderngl.Context, program: moderngl.Program, dtype: np.dtype,
-                 content: Callable[[moderngl.Program, moderngl.Buffer], tuple]) -> None:
+                 content: Callable[[moderngl.Program, moderngl.Buffer], tuple], *,
+                 programs: tuple[moderngl.Program, ...] = ()) -> None:
         self.ctx = ctx
         self.program = program
+        self.programs = (program, *(p for p in programs if p is not program))
         self.dtype = dtype
         self.content = content
         self.capacity = 0
         self.count = 0
         self.reallocations = 0
         self.buffer: moderngl.Buffer | None = None
-        self.vao: moderngl.VertexArray | None = None
+        self.vao: moderngl.VertexArray | None = None  # the default program's
+        self.vaos: dict[int, moderngl.VertexArray] = {}  # by program.glo
 
     def upload(self, instances: np.ndarray) -> None:
         """Write this pass's records, growing (by doubling) only when they do not fit."""
@@ -50,23 +56,26 @@ class InstanceBuffer:
                 self.capacity *= 2
             self._release_buffers()
             self.buffer = self.ctx.buffer(reserve=self.capacity * self.dtype.itemsize)
-            self.vao = self.ctx.vertex_array(self.program,
-                                             [self.content(self.program, self.buffer)])
+            self.vaos = {p.glo: self.ctx.vertex_array(p, [self.content(p, self.buffer)])
+                         for p in self.programs}
+            self.vao = self.vaos[self.program.glo]
             self.reallocations += 1
         if self.count:
             self.buffer.write(instances.tobytes())
 
     def splat(self, target: PassTarget, camera: PinholeCamera, jitter: tuple[float, float],
               near: float, far: float, *, radius: float, layers: int,
-              uniforms: dict[str, object]) -> None:
+              uniforms: dict[str, object], program: moderngl.Program | None = None) -> None:
         """Draw each record as one camera-facing quad (a 4-vertex strip) additively into
-        `target`, no depth test (occlusion is the fragment's distance test). Sets what every
-        splat program reads (pixel rays, the eye-relative clip transform, the radius, the
-        pixel angle, the camera's optical-depth layers) and then `uniforms`; a uniform a
-        program variant does not read is skipped (the driver drops it)."""
+        `target` with `program` (default the buffer's; else one of its `programs`), no depth
+        test (occlusion is the fragment's distance test). Sets what every splat program
+        reads (pixel rays, the eye-relative clip transform, the radius, the pixel angle, the
+        camera's optical-depth layers) and then `uniforms`; a uniform a program variant does
+        not read is skipped (the driver drops it)."""
         if not self.count or self.vao is None:
             return
-        program = self.program
+        program = self.program if program is None else program
+        vao = self.vaos[program.glo]
         program["u_camera_to_clip"].write(mat4_bytes(
             camera.world_to_clip_camera_relative(near, far, jitter)))
         values = {**pixel_ray_uniforms(camera, jitter), "u_radius": radius,
@@ -81,14 +90,15 @@ class InstanceBuffer:
         self.ctx.enable(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE
         self.ctx.blend_equation = moderngl.FUNC_ADD
-        self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)
+        vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)
         self.ctx.disable(moderngl.BLEND)
 
     def _release_buffers(self) -> None:
-        if self.vao is not None:
-            self.vao.release()
+        for vao in self.vaos.values():
+            vao.release()
         if self.buffer is not None:
             self.buffer.release()
+        self.vaos = {}
         self.vao = self.buffer = None
 
     def release(self) -> None:

@@ -25,7 +25,10 @@
 //   in_flux    Phi * sigma_s [W/m]                in_sigma_t [1/m]     in_g  HG asymmetry
 //   in_grid    1 for a short beam in the grid medium (sigma_s scales with the density at the
 //              blur point; its Tr_b/pdf = 1, so in_sigma_t is 0), else 0
-// Defines: KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
+// Defines: COVER, which draw this program is (COVER_BILLBOARD, the default, or
+// COVER_NEAR_PARALLEL; one program per draw, because llvmpipe runs both sides of every branch
+// for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
+// KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
 // density texture and the deep shadow map are read only then); PLAIN_FILL replaces the
 // estimator by a constant write, so a benchmark can measure the same quads' bare fill cost.
 
@@ -43,10 +46,13 @@
 // Eye closer to the beam axis than this many radii: no billboard covers the beam, so the
 // instance becomes a full-screen quad (theory.md 4.3 fallback).
 #define EYE_INSIDE_FACTOR 1.01
-// The two draws of the pass (u_cover): the billboards, whose fragments evaluate the 1D
+// The two draws of the pass (COVER): the billboards, whose fragments evaluate the 1D
 // estimate, and the squares around the beams' vanishing points, whose fragments evaluate the
 // near-parallel pairs' 2D form. Each fragment rejects the other kind, so none counts twice.
 // COVER_BILLBOARD and COVER_NEAR_PARALLEL are defines from beamviz/gpu/passes/beams.py.
+#ifndef COVER
+#define COVER COVER_BILLBOARD
+#endif
 
 #if defined VERTEX_SHADER
 
@@ -64,7 +70,6 @@ uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative posit
 uniform float u_radius;
 uniform float u_parallel_radius;  // disc radius of near-parallel pairs (>= u_radius)
 uniform float u_pixel_angle;    // pixel footprint per metre of depth: 2 tan(fov/2) / height
-uniform int u_cover;            // COVER_BILLBOARD or COVER_NEAR_PARALLEL
 
 flat out vec3 v_dir;
 flat out float v_length;
@@ -91,7 +96,8 @@ void main() {
     float side = (corner & 1) == 0 ? -1.0 : 1.0;
     float lift = (corner & 2) == 0 ? -1.0 : 1.0;
     float dist_to_line = length(in_m);  // |w_b x (start - eye)| = D
-    if (u_cover == COVER_NEAR_PARALLEL) {
+#if COVER == COVER_NEAR_PARALLEL
+    {
         // Near-parallel rays are those within theta_0 (sin^2 theta_0 = PARALLEL_EPS) of the
         // axis, i.e. the pixels around the beam's vanishing point in front of the eye: a
         // square of directions (points at infinity, w = 0 in) around it. Such a ray comes
@@ -110,6 +116,7 @@ void main() {
         gl_Position = vec4(clip.xy, 0.0, clip.w);
         return;
     }
+#else
     if (dist_to_line <= u_radius * EYE_INSIDE_FACTOR) {
         gl_Position = vec4(side, lift, 0.0, 1.0);
         return;
@@ -130,13 +137,13 @@ void main() {
     // z = 0 keeps every vertex inside the depth range, so the only clipping is against the
     // eye plane (w > 0): beams through the near plane and behind the eye stay correct.
     gl_Position = vec4(clip.xy, 0.0, clip.w);
+#endif
 }
 
 #elif defined FRAGMENT_SHADER
 
 uniform float u_radius;
 uniform float u_parallel_radius;
-uniform int u_cover;
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
 
 flat in vec3 v_dir;
@@ -264,16 +271,20 @@ void main() {
     float sin2 = dot(n, n);  // from the cross product: accurate when nearly parallel
     float cos_cb = dot(w_c, v_dir);
     vec3 radiance;
-    if ((sin2 < PARALLEL_EPS) != (u_cover == COVER_NEAR_PARALLEL)) {
-        discard;  // the other draw's fragment
+#if COVER == COVER_NEAR_PARALLEL
+    if (!(sin2 < PARALLEL_EPS)) {
+        discard;  // the billboards' fragment
     }
+    float s = texelFetch(u_surface_distance, texel, 0).r;
+    radiance = near_parallel_radiance(w_c, sin2, cos_cb, s, texel);
+    if (radiance.x < 0.0) {
+        discard;
+    }
+#else
     if (sin2 < PARALLEL_EPS) {
-        float s = texelFetch(u_surface_distance, texel, 0).r;
-        radiance = near_parallel_radiance(w_c, sin2, cos_cb, s, texel);
-        if (radiance.x < 0.0) {
-            discard;
-        }
-    } else {
+        discard;  // the near-parallel draw's fragment
+    }
+    {
         float c = dot(w_c, v_m);
         if (c * c >= u_radius * u_radius * sin2) {
             discard;
@@ -295,6 +306,7 @@ void main() {
         radiance = kernel / sin_theta * v_flux * density_at(v_w0 + v_closest * v_dir)
                    * exp_neg(tau);
     }
+#endif
     radiance *= hg_phase_dirs(v_dir, -w_c, v_g);
     if (any(isnan(radiance)) || any(isinf(radiance))) {
         discard;  // firewall: never blend a non-finite value into the estimate

@@ -15,10 +15,18 @@ from beamviz.gpu.targets import CameraTextures, PassTarget
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 COVER_BILLBOARD, COVER_NEAR_PARALLEL = 0, 1  # the pass's two draws (passes/beams.glsl)
 COVER_DEFINES = {"COVER_BILLBOARD": COVER_BILLBOARD, "COVER_NEAR_PARALLEL": COVER_NEAR_PARALLEL}
+COVERS = (COVER_BILLBOARD, COVER_NEAR_PARALLEL)  # in draw order
 
 
 class BeamSplatPass(SplatPass):
-    """Owns the beam program, the reusable instance buffer and its vertex array."""
+    """Owns the beam programs (one per draw), the reusable instance buffer and its vertex
+    arrays.
+
+    Each draw has its own program (the COVER define) rather than one program branching on a
+    uniform: llvmpipe runs both sides of a branch for every fragment (masked SIMD), so the
+    billboards' fragments paid for the near-parallel 2D form they never use (BENCHMARKS.md,
+    "Beam pass fragment cost").
+    """
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
                  plain_fill: bool = False, grid: GridTextures | None = None) -> None:
@@ -33,9 +41,13 @@ class BeamSplatPass(SplatPass):
             defines["GRID_MEDIA"] = None
         if plain_fill:
             defines["PLAIN_FILL"] = None
-        self.program = shaders.program(ctx, "passes/beams.glsl", defines)
+        self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
+                                                {**defines, "COVER": cover})
+                         for cover in COVERS}
+        self.program = self.programs[COVER_BILLBOARD]
         self.instances = InstanceBuffer(ctx, self.program, BEAM_INSTANCE_DTYPE,
-                                        beam_vertex_content)
+                                        beam_vertex_content,
+                                        programs=tuple(self.programs.values()))
 
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -56,8 +68,8 @@ class BeamSplatPass(SplatPass):
         camera_textures.bind_depth(DEPTH_UNIT)
         # Billboards (the 1D estimate), then the vanishing-point squares of the near-parallel
         # pairs (passes/beams.glsl COVER_*).
-        for cover in (COVER_BILLBOARD, COVER_NEAR_PARALLEL):
+        for cover in COVERS:
             self.instances.splat(target, camera, jitter, near, far, radius=radius,
-                                 layers=camera_textures.layers,
-                                 uniforms={**uniforms, "u_cover": cover})
+                                 layers=camera_textures.layers, uniforms=uniforms,
+                                 program=self.programs[cover])
 
