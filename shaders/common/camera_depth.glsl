@@ -2,7 +2,9 @@
 //
 // The CPU traces every pixel ray through the medium boundaries it crosses and stores, per
 // pixel, layer k of u_camera_depth = (t_k, optical depth rgb from the eye to t_k), for
-// k < u_layers (beamviz/gpu/targets.py CameraTextures). Between boundaries the medium is
+// k < u_layers (beamviz/gpu/targets.py CameraTextures). Layer 0 is always the ray's origin,
+// (0, 0), so it is never read (one texture fetch less per call: beam pass fragments make
+// one call each, BENCHMARKS.md "Beam pass fragment cost"). Between boundaries the medium is
 // homogeneous, so optical depth is linear in t: interpolate tau, never Tr (theory.md 5.2).
 //
 //   camera_optical_depth(texel, t) -> optical depth (rgb, >= 0) from the eye to distance t
@@ -44,7 +46,7 @@ float grid_optical_depth(vec2 image, float t) {
 // Optical depth along the pixel ray at distance t: linear between stored boundaries (exact
 // for piecewise-homogeneous media, theory.md 5.2's "interpolate tau, never Tr").
 vec3 camera_optical_depth(ivec2 texel, float t) {
-    vec4 prev = texelFetch(u_camera_depth, ivec3(texel, 0), 0);
+    vec4 prev = vec4(0.0);  // layer 0 is the ray's origin: t_0 = 0, tau = 0 (tracing.Walk)
     for (int k = 1; k < u_layers; ++k) {
         vec4 next = texelFetch(u_camera_depth, ivec3(texel, k), 0);
         if (t <= next.x) {
