@@ -28,6 +28,10 @@
 //                               Debug: NaN if one_minus_cos_theta is outside [0, 2].
 //   hg_phase_dirs(w_in, w_out, g)
 //                            -> the same from two unit directions; accurate at both peaks.
+//   hg_phase_cos_sin2(cos_theta, sin2_theta, g)
+//                            -> the same as hg_phase_dirs from cos_theta = dot(w_in, w_out)
+//                               and sin2_theta = |w_in x w_out|^2, for a caller that has both
+//                               already (the beam pass): no second cross product, one branch.
 
 #include "common/constants.glsl"
 #include "common/math.glsl"
@@ -80,5 +84,18 @@ float hg_phase_dirs(vec3 w_in, vec3 w_out, float g) {
     }
     float d = g >= 0.0 ? sqr(1.0 - g) + 2.0 * g * one_minus_cos(w_in, w_out)
                        : sqr(1.0 + g) - 2.0 * g * one_plus_cos(w_in, w_out);
+    return hg_phase_from_denom(g, d);
+}
+
+float hg_phase_cos_sin2(float cos_theta, float sin2_theta, float g) {
+    if (abs(g) < HG_ISOTROPIC_G) {
+        return INV_4PI;
+    }
+    // 1 - cos (g >= 0) or 1 + cos (g < 0), each from sin^2 / (1 +- cos) on the side where cos
+    // rounds (as one_minus_cos / one_plus_cos do).
+    float s = g >= 0.0 ? 1.0 : -1.0;
+    float c = s * cos_theta;
+    float one_minus = c > 0.0 ? sin2_theta / (1.0 + c) : 1.0 - c;
+    float d = sqr(1.0 - s * g) + 2.0 * abs(g) * one_minus;
     return hg_phase_from_denom(g, d);
 }

@@ -41,8 +41,20 @@
 
 // Guard band around the billboard, in pixels (theory.md 4.3): the rasterizer snaps vertices
 // to a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
-// snapped quad. Coverage is decided again per fragment, so over-covering only costs fill.
+// snapped quad. Coverage is decided again per fragment, so over-covering only costs fill, and
+// the fill is the pass's cost on llvmpipe (BENCHMARKS.md, "Beam pass fragment cost"): the
+// half-width and end extension are exact for the beam's line, so the guard only has to cover
+// the snapping, at most 1/32 px at the GL minimum of 4 sub-pixel bits (1/512 px on
+// llvmpipe's 8), and float32 rounding of the vertices (~1e-6 of their distance). A quarter
+// pixel is 8x that. PLAIN_FILL keeps the 1 px band the pass used before (its reference quads,
+// so that the benchmark's "beam / plain" counts the tighter fill as a gain).
+#ifndef GUARD_PIXELS
+#ifdef PLAIN_FILL
 #define GUARD_PIXELS 1.0
+#else
+#define GUARD_PIXELS 0.25
+#endif
+#endif
 // Eye closer to the beam axis than this many radii: no billboard covers the beam, so the
 // instance becomes a full-screen quad (theory.md 4.3 fallback).
 #define EYE_INSIDE_FACTOR 1.01
@@ -307,7 +319,8 @@ void main() {
                    * exp_neg(tau);
     }
 #endif
-    radiance *= hg_phase_dirs(v_dir, -w_c, v_g);
+    // f(w_b, -w_c): cos = -cos_cb, and |w_b x -w_c|^2 = sin2 is already here.
+    radiance *= hg_phase_cos_sin2(-cos_cb, sin2, v_g);
     if (any(isnan(radiance)) || any(isinf(radiance))) {
         discard;  // firewall: never blend a non-finite value into the estimate
     }
