@@ -5,8 +5,11 @@ the same run (machines are noisy; ratios travel better than seconds).
   rate on the same scene (random rays from the lights), so the shooter's overhead over the
   ray engine is one number.
 - GPU: ms per pass and beams/s of the beam splat for several beam counts at the bench
-  resolution, and the ratio to a plain additive pass drawing the same quads with a constant
-  fragment (the fill-rate bound).
+  resolution, and the ratio to a plain additive pass drawing the reference quads (the
+  billboards with the 1 px guard band the pass used to draw) with a constant fragment (the
+  fill-rate bound; tighter coverage of the real pass counts as a gain). Sample queries count
+  the fragments the pass shades (its own quads, constant fragment) and those that
+  contribute (not discarded by the kernel, range or occlusion tests).
 """
 
 from __future__ import annotations
@@ -33,6 +36,12 @@ class GpuRow:
     beams: int
     ms_per_pass: float
     plain_ms_per_pass: float
+    shaded_fragments: int = 0        # fragments the beam pass's quads cover
+    contributing_fragments: int = 0  # of those, the ones its estimator does not discard
+
+    @property
+    def contributing_fraction(self) -> float:
+        return self.contributing_fragments / max(self.shaded_fragments, 1)
 
     @property
     def beams_per_second(self) -> float:
@@ -69,6 +78,9 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
     backend = GpuBackend(prepared)
     plain = BeamSplatPass(backend.ctx, backend.shaders, kernel=prepared.settings.kernel,
                           plain_fill=True)
+    fill = BeamSplatPass(backend.ctx, backend.shaders, kernel=prepared.settings.kernel,
+                         fill_only=True)
+    samples = backend.ctx.query(samples=True)
     cam = prepared.camera
     radius = prepared.settings.radius
     rows = []
@@ -78,19 +90,23 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
         for paths in path_counts:
             beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
             instances = pack_beams(beams, cam.position, prepared.media)
-            timings = []
-            for splat in (backend.beam_pass, plain):
+            timings, counts = [], []
+            for splat in (backend.beam_pass, plain, fill):
                 def draw(splat=splat, instances=instances):
                     splat.upload(instances)
                     backend.target.clear()
-                    splat.execute(backend.target, backend.camera_textures.surface_distance,
-                                  backend.camera_textures, cam, radius, (0.0, 0.0),
-                                  backend.near, backend.far)
+                    with samples:
+                        splat.execute(backend.target, backend.camera_textures.surface_distance,
+                                      backend.camera_textures, cam, radius, (0.0, 0.0),
+                                      backend.near, backend.far)
                     backend.ctx.finish()
                 draw()  # warm-up: shader compile, buffer growth
-                timings.append(_best_of(repeats, draw) * 1e3)
-            rows.append(GpuRow(paths, len(beams), timings[0], timings[1]))
+                counts.append(samples.samples)
+                timings.append(_best_of(repeats, draw) * 1e3 if splat is not fill else 0.0)
+            rows.append(GpuRow(paths, len(beams), timings[0], timings[1],
+                               shaded_fragments=counts[2], contributing_fragments=counts[0]))
     finally:
+        fill.release()
         plain.release()
         backend.close()
     return rows
@@ -113,13 +129,14 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         f"| shooter beams/s ÷ raw ray-cast rate | {beams_s / rays:.3f} |",
         "",
         "| light paths/pass | beams/pass | beam pass ms | M beams/s | plain fill ms | "
-        "beam ÷ plain |",
-        "|---|---|---|---|---|---|",
+        "beam ÷ plain | M fragments shaded | contributing fraction |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in gpu_rows(prepared, path_counts):
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
-                     f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} |")
+                     f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} | "
+                     f"{row.shaded_fragments / 1e6:.2f} | {row.contributing_fraction:.3f} |")
     return "\n".join(lines)
 
 

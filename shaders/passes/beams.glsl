@@ -30,7 +30,9 @@
 // for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
 // KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
 // density texture and the deep shadow map are read only then); PLAIN_FILL replaces the
-// estimator by a constant write, so a benchmark can measure the same quads' bare fill cost.
+// estimator by a constant write on the reference quads (the 1 px guard band of before), so a
+// benchmark can measure their bare fill cost; FILL_ONLY writes the constant on the pass's
+// own quads, so a benchmark can count the fragments the pass shades.
 
 #include "common/constants.glsl"
 #include "common/math.glsl"
@@ -272,7 +274,7 @@ vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 t
 }
 
 void main() {
-#ifdef PLAIN_FILL
+#if defined PLAIN_FILL || defined FILL_ONLY
     out_radiance = vec4(1e-6);
     return;
 #endif

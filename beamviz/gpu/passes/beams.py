@@ -29,9 +29,12 @@ class BeamSplatPass(SplatPass):
     """
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
-                 plain_fill: bool = False, grid: GridTextures | None = None) -> None:
-        """`plain_fill` draws the same quads with a constant fragment (fill-rate bound);
-        `grid` compiles the grid-medium variant (density and deep shadow map reads)."""
+                 plain_fill: bool = False, fill_only: bool = False,
+                 grid: GridTextures | None = None) -> None:
+        """`plain_fill` draws the reference quads (the 1 px guard band the pass had before)
+        with a constant fragment (their fill-rate bound); `fill_only` draws the pass's own
+        quads with it (so a sample query counts the fragments the pass shades); `grid`
+        compiles the grid-medium variant (density and deep shadow map reads)."""
         self.ctx = ctx
         self.grid = grid
         defines: dict = dict(COVER_DEFINES)
@@ -41,6 +44,8 @@ class BeamSplatPass(SplatPass):
             defines["GRID_MEDIA"] = None
         if plain_fill:
             defines["PLAIN_FILL"] = None
+        if fill_only:
+            defines["FILL_ONLY"] = None
         self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
                                                 {**defines, "COVER": cover})
                          for cover in COVERS}
