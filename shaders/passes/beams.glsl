@@ -158,6 +158,12 @@ void main() {
 
 uniform float u_radius;
 uniform float u_parallel_radius;
+// The pixel ray's unnormalised direction, affine in the window position (beamviz/gpu/passes/
+// beams.py affine_ray_uniforms): the same ray as pixel_ray() without its two divisions and its
+// lens branch, which llvmpipe runs for every fragment.
+uniform vec3 u_ray_base;
+uniform vec3 u_ray_dx;
+uniform vec3 u_ray_dy;
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
 
 flat in vec3 v_dir;
@@ -279,7 +285,9 @@ void main() {
     return;
 #endif
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    vec3 w_c = pixel_ray(gl_FragCoord.xy);  // as the CPU reference builds it
+    // The pixel ray as the CPU reference builds it; both draws compute it the same way, so
+    // each pixel's near-parallel test agrees between them.
+    vec3 w_c = normalize(u_ray_base + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy);
 
     vec3 n = cross(w_c, v_dir);
     float sin2 = dot(n, n);  // from the cross product: accurate when nearly parallel
