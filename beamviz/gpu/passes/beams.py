@@ -4,8 +4,10 @@ additively blended into the pass target."""
 from __future__ import annotations
 
 import moderngl
+import numpy as np
 
 from beamviz.camera import PinholeCamera
+from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
@@ -15,15 +17,46 @@ from beamviz.gpu.targets import CameraTextures, PassTarget
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 COVER_BILLBOARD, COVER_NEAR_PARALLEL = 0, 1  # the pass's two draws (passes/beams.glsl)
 COVER_DEFINES = {"COVER_BILLBOARD": COVER_BILLBOARD, "COVER_NEAR_PARALLEL": COVER_NEAR_PARALLEL}
+COVERS = (COVER_BILLBOARD, COVER_NEAR_PARALLEL)  # in draw order
+
+
+def affine_ray_uniforms(camera: PinholeCamera, jitter: tuple[float, float]) -> dict:
+    """u_ray_base, u_ray_dx, u_ray_dy of passes/beams.glsl: the pixel ray's unnormalised
+    direction as base + x dx + y dy in window coordinates (gl_FragCoord.xy), made in
+    float64 from the same values as common/camera_ray.glsl's pixel_ray. That ray is affine
+    in the window position, lens included (focus d - lens_offset), so the fragment needs
+    two multiply-adds instead of pixel_ray's divisions and lens branch."""
+    u = pixel_ray_uniforms(camera, jitter)
+    forward, right, up = (np.asarray(u[k], np.float64) for k in
+                          ("u_forward", "u_right_scaled", "u_up_scaled"))
+    (jx, jy), (width, height) = u["u_jitter"], u["u_size"]
+    # x = 2 (fx + jx) / W - 1, y = 1 - 2 (H - fy + jy) / H = 2 (fy - jy) / H - 1.
+    base = forward - right - up + (2.0 * jx / width) * right - (2.0 * jy / height) * up
+    dx, dy = (2.0 / width) * right, (2.0 / height) * up
+    focus = u["u_focus_distance"]
+    if focus > 0.0:
+        base = focus * base - np.asarray(u["u_lens_offset"], np.float64)
+        dx, dy = focus * dx, focus * dy
+    return {"u_ray_base": tuple(base), "u_ray_dx": tuple(dx), "u_ray_dy": tuple(dy)}
 
 
 class BeamSplatPass(SplatPass):
-    """Owns the beam program, the reusable instance buffer and its vertex array."""
+    """Owns the beam programs (one per draw), the reusable instance buffer and its vertex
+    arrays.
+
+    Each draw has its own program (the COVER define) rather than one program branching on a
+    uniform: llvmpipe runs both sides of a branch for every fragment (masked SIMD), so the
+    billboards' fragments paid for the near-parallel 2D form they never use (BENCHMARKS.md,
+    "Beam pass fragment cost").
+    """
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
-                 plain_fill: bool = False, grid: GridTextures | None = None) -> None:
-        """`plain_fill` draws the same quads with a constant fragment (fill-rate bound);
-        `grid` compiles the grid-medium variant (density and deep shadow map reads)."""
+                 plain_fill: bool = False, fill_only: bool = False,
+                 grid: GridTextures | None = None) -> None:
+        """`plain_fill` draws the reference quads (the 1 px guard band the pass had before)
+        with a constant fragment (their fill-rate bound); `fill_only` draws the pass's own
+        quads with it (so a sample query counts the fragments the pass shades); `grid`
+        compiles the grid-medium variant (density and deep shadow map reads)."""
         self.ctx = ctx
         self.grid = grid
         defines: dict = dict(COVER_DEFINES)
@@ -33,9 +66,15 @@ class BeamSplatPass(SplatPass):
             defines["GRID_MEDIA"] = None
         if plain_fill:
             defines["PLAIN_FILL"] = None
-        self.program = shaders.program(ctx, "passes/beams.glsl", defines)
+        if fill_only:
+            defines["FILL_ONLY"] = None
+        self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
+                                                {**defines, "COVER": cover})
+                         for cover in COVERS}
+        self.program = self.programs[COVER_BILLBOARD]
         self.instances = InstanceBuffer(ctx, self.program, BEAM_INSTANCE_DTYPE,
-                                        beam_vertex_content)
+                                        beam_vertex_content,
+                                        programs=tuple(self.programs.values()))
 
     def execute(self, target: PassTarget, surface_distance: moderngl.Texture,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -47,7 +86,8 @@ class BeamSplatPass(SplatPass):
         uniforms: dict[str, object] = {"u_surface_distance": SURFACE_UNIT,
                                        "u_camera_depth": DEPTH_UNIT,
                                        "u_parallel_radius": max(parallel_radius or radius,
-                                                                radius)}
+                                                                radius),
+                                       **affine_ray_uniforms(camera, jitter)}
         if self.grid is not None:
             uniforms.update(self.grid.uniforms(camera.position), u_density=DENSITY_UNIT,
                             u_grid_depth=GRID_DEPTH_UNIT)
@@ -56,8 +96,8 @@ class BeamSplatPass(SplatPass):
         camera_textures.bind_depth(DEPTH_UNIT)
         # Billboards (the 1D estimate), then the vanishing-point squares of the near-parallel
         # pairs (passes/beams.glsl COVER_*).
-        for cover in (COVER_BILLBOARD, COVER_NEAR_PARALLEL):
+        for cover in COVERS:
             self.instances.splat(target, camera, jitter, near, far, radius=radius,
-                                 layers=camera_textures.layers,
-                                 uniforms={**uniforms, "u_cover": cover})
+                                 layers=camera_textures.layers, uniforms=uniforms,
+                                 program=self.programs[cover])
 
