@@ -482,7 +482,7 @@ def test_shadow_maps_follow_the_film(gpu_ctx: moderngl.Context, shaders: ShaderL
     proportion to the film while neither is clamped (a receiver asks for texels in proportion
     to its pixels per metre, and every film of at least FOOTPRINT_RAYS² samples the same pixel
     rays), and each map is the size it says."""
-    sides = (32, 64, 128, 512)
+    sides = (16, 32, 64, 128, 512)
     for name in ("spotlight_fog", "point_box_fog"):
         sizes = []
         for side in sides:

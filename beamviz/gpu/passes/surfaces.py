@@ -171,8 +171,10 @@ SHADOW_MAX_RESOLUTION = 2048
 #: Shadow-map texels per pixel footprint across a receiver. The shadow outline moves by up
 #: to half a texel, flipping the pixels whose sample lies that close to it: at 128² the
 #: spotlight_fog golden's relative RMSE against 2048² maps is 1.1e-2 at 1 texel per pixel
-#: (256² map), 5.3e-3 at 2 (512²) and 3.2e-4 at 4 (1024²), against its tolerance of 1e-3.
-TEXELS_PER_PIXEL = 4.0
+#: (256² map), 5.3e-3 at 2 (512²) and 3.2e-4 at 4 (1024²), against its tolerance of 1e-3;
+#: at 64² (the golden scenes' anchor to the CPU reference, whose shadow rays are exact) the
+#: worst 8×8 block is 1.38 % off at 4 texels per pixel (512² map), within its 1 % at 8.
+TEXELS_PER_PIXEL = 8.0
 #: Camera rays per image side that sample the seen receivers for that estimate.
 FOOTPRINT_RAYS = 64
 #: Fraction of the sampled receivers that get at least one texel per pixel (the rest, seen
@@ -846,11 +848,16 @@ class SurfacePass:
         near: float,
         far: float,
     ) -> None:
-        """Render `distance` and `radiance` for this pass's pixel rays.
+        """Render `distance` and `radiance` for this pass's pixel rays (`draw_visibility`,
+        then `shade`); camera_textures must hold this pass's camera optical-depth layers."""
+        self.draw_visibility(camera, jitter, near, far)
+        self.shade(camera, jitter, camera_textures)
 
-        camera_textures must hold this pass's camera optical-depth layers (uploaded from the
-        CPU walk with the same jitter); near and far are the projection's clip planes [m].
-        """
+    def draw_visibility(
+        self, camera: PinholeCamera, jitter: tuple[float, float], near: float, far: float
+    ) -> None:
+        """Render `distance` (and the seen triangle) for this pass's pixel rays; near and far
+        are the projection's clip planes [m]."""
         assert (camera.width, camera.height) == self.size, "the film size is fixed"
         eye = np.asarray(camera.position, float)
         self._upload_positions(eye)
@@ -874,6 +881,12 @@ class SurfacePass:
             self.visibility_vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 
+    def shade(
+        self, camera: PinholeCamera, jitter: tuple[float, float], camera_textures: CameraTextures
+    ) -> None:
+        """Render `radiance` at the surfaces `draw_visibility` found this pass; camera_textures
+        must hold this pass's camera optical-depth layers (with the same jitter)."""
+        eye = np.asarray(camera.position, float)
         # Deferred shading of the seen diffuse surfaces.
         self.radiance_fbo.use()
         self.radiance_fbo.clear(0.0, 0.0, 0.0, 0.0)
