@@ -32,6 +32,7 @@ from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import pack_beams, pack_points
 from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.gpu.passes.camera_media import CameraMediaPass
 from beamviz.gpu.passes.points import PointSplatPass
 from beamviz.gpu.passes.surface_photons import SurfacePhotonPass, pack_surface_photons
 from beamviz.gpu.passes.surfaces import SurfacePass
@@ -58,9 +59,12 @@ class GpuBackend:
     needs_points = False  # True for bp2d
 
     def __init__(self, prepared: PreparedScene, ctx: moderngl.Context | None = None, *,
-                 estimator: str = "bb1d", shaders: ShaderLibrary | None = None) -> None:
+                 estimator: str = "bb1d", shaders: ShaderLibrary | None = None,
+                 gpu_camera: bool = True) -> None:
         """`shaders`: a library whose compiled programs outlive this backend (the viewer's,
-        so a camera move compiles nothing); default a library of its own."""
+        so a camera move compiles nothing); default a library of its own. `gpu_camera`
+        False walks the camera rays on the CPU even where the GPU could find their media
+        (to compare the two)."""
         chosen = registry.check_supported(estimator, prepared.media, "gpu")  # before any GL
         self.estimator = estimator
         self.blur_dimension = chosen.dimension
@@ -83,6 +87,10 @@ class GpuBackend:
         self.shadow_maps_built = 0
         self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
         self.surface_pass.grid = self.grid
+        # Where the GPU shades the surfaces it also finds the camera rays' medium boundaries,
+        # so no pixel ray is walked on the CPU (gpu/passes/camera_media).
+        self.camera_media = (CameraMediaPass(self.ctx, self.shaders, prepared)
+                             if self.surface_pass.supported and gpu_camera else None)
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
@@ -101,13 +109,18 @@ class GpuBackend:
         clock = time.perf_counter
         gpu_surfaces = self.surface_pass.supported
         t0 = clock()
-        # Where the CPU shades the surfaces, its shadow rays march grids with a per-pass phase.
-        shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
-        frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam,
-                             shadow_offset=shadow_offset, march_grids=False)
+        frame = None
+        if self.camera_media is None:
+            # The CPU walks the camera rays and shades the surfaces; its shadow rays march
+            # grids with a per-pass phase.
+            shadow_offset = float(pass_rng(p.settings.seed, pass_index,
+                                           STREAM_SHADOW_RAYS).random())
+            frame = trace_camera(p, jitter, shade_surfaces=not gpu_surfaces, camera=cam,
+                                 shadow_offset=shadow_offset, march_grids=False)
+            self.camera_textures.upload(
+                frame.walk, p.media.sigma_t_uniform,
+                p.media.scatters if self.point_pass is not None else None)
         t1 = clock()
-        self.camera_textures.upload(frame.walk, p.media.sigma_t_uniform,
-                                    p.media.scatters if self.point_pass is not None else None)
         if self.grid is not None:
             self.grid.upload(self.build_shadow_map(pass_index, radius, cam))
             self.shadow_maps_built += 1
@@ -125,7 +138,11 @@ class GpuBackend:
         else:
             self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
         t2 = clock()
-        self.surface_pass.execute(cam, jitter, self.camera_textures, self.near, self.far)
+        self.surface_pass.draw_visibility(cam, jitter, self.near, self.far)
+        if self.camera_media is not None:
+            self.camera_media.execute(cam, jitter, self.surface_pass.distance,
+                                      self.camera_textures, self.near, self.far)
+        self.surface_pass.shade(cam, jitter, self.camera_textures)
         self.target.clear()
         if self.beam_pass is not None:
             self.beam_pass.execute(self.target, self.surface_pass.distance, self.camera_textures,
@@ -140,7 +157,7 @@ class GpuBackend:
         self.ctx.finish()
         t3 = clock()
         medium = self.target.read()[..., :3].astype(np.float64)
-        if gpu_surfaces:
+        if frame is None or gpu_surfaces:
             surface = self.surface_pass.read_radiance()[..., :3].astype(np.float64)
         else:
             surface = frame.surface.reshape(cam.height, cam.width, 3)
@@ -172,6 +189,8 @@ class GpuBackend:
     def close(self) -> None:
         self.splat_pass.release()
         self.surface_pass.release()
+        if self.camera_media is not None:
+            self.camera_media.release()
         if self.surface_photon_pass is not None:
             self.surface_photon_pass.release()
         if self.grid is not None:

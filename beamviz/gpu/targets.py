@@ -93,6 +93,22 @@ class CameraTextures:
         if scatters is not None:
             self._upload_scatters(walk, scatters, layers)
 
+    def allocate_layers(self, layers: int) -> None:
+        """Depth and scattering layers for `layers` boundaries, written on the GPU
+        (beamviz.gpu.passes.camera_media) instead of uploaded from a CPU walk."""
+        width, height = self.size
+        if self.depth_layers is None or self.layers != layers:
+            if self.depth_layers is not None:
+                self.depth_layers.release()
+            self.depth_layers = self.ctx.texture_array((width, height, layers), 4, dtype="f4")
+            self.depth_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.layers = layers
+        if self.scatter_layers is None or self.scatter_layers.size[2] != layers:
+            if self.scatter_layers is not None:
+                self.scatter_layers.release()
+            self.scatter_layers = self.ctx.texture_array((width, height, layers), 1, dtype="f4")
+            self.scatter_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+
     def _upload_scatters(self, walk: Walk, scatters: np.ndarray, layers: int) -> None:
         width, height = self.size
         table = np.concatenate([np.asarray(scatters, bool), [False]])  # row -1: vacuum
