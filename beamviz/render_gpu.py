@@ -186,6 +186,23 @@ class GpuBackend:
                          slices=s.dsm_slices, shrink=radius / s.radius,
                          rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP))
 
+    def adopt(self, prepared: PreparedScene) -> bool:
+        """Render `prepared` from now on, a new view of this backend's world (a camera move,
+        new α or photons per pass: `prepare(reuse=)`), keeping every GL resource: programs,
+        buffers, shadow maps, grid textures. False, and nothing changed, where one of them
+        depends on what changed (the film size, see also `SurfacePass.adopt`): then build a
+        new backend. Either way the passes equal those of a backend built for `prepared`."""
+        if (prepared.engine is not self.prepared.engine
+                or prepared.settings.kernel != self.prepared.settings.kernel
+                or not self.surface_pass.adopt(prepared)):
+            return False
+        self.prepared = prepared
+        if self.camera_media is not None:
+            self.camera_media.prepared = prepared
+        extent = max(prepared.extent, 1e-6)
+        self.near, self.far = 1e-4 * extent, 1e4 * extent
+        return True
+
     def close(self) -> None:
         self.splat_pass.release()
         self.surface_pass.release()

@@ -117,6 +117,9 @@ class ViewerApp:
             raise
         self.renderer: Renderer | None = None
         self.renderer_generation = 0
+        # At most two backends, by film size (the preview's and the full film's).
+        self.backends: dict[tuple[int, int], GpuBackend] = {}
+        self._last_size: tuple[int, int] | None = None
         self.worker = ShooterWorker(ViewPreparer(), shoot_for_gpu, notify=self.window.wake,
                                     max_passes=max_passes)
         self.quit = False
@@ -248,20 +251,32 @@ class ViewerApp:
         return True
 
     def _renderer_for(self, result: PassResult) -> Renderer:
-        """The renderer of `result`'s progression: a new one (with a fresh average and a
-        backend for its camera and film) on the first pass of a generation."""
+        """The renderer of `result`'s progression: a new one (with a fresh average) on the
+        first pass of a generation, on a backend that keeps its GL resources across camera
+        moves (`GpuBackend.adopt`): one per film size, so the preview and the full film each
+        keep theirs."""
         if self.renderer is not None and self.renderer.prepared is result.prepared:
             return self.renderer
-        if self.renderer is not None:
-            self._release_renderer()
-        # The viewer's shader library keeps the programs compiled across progressions.
-        self.renderer = Renderer(result.prepared,
-                                 GpuBackend(result.prepared, self.ctx, shaders=self.shaders))
+        prepared = result.prepared
+        size = (prepared.camera.width, prepared.camera.height)
+        backend = self.backends.pop(size, None)
+        if backend is None or not backend.adopt(prepared):
+            if backend is not None:
+                backend.close()
+            # The viewer's shader library keeps the programs compiled across backends.
+            backend = GpuBackend(prepared, self.ctx, shaders=self.shaders)
+        for other in [k for k in self.backends if k != self._last_size]:
+            self.backends.pop(other).close()
+        self.backends[size] = backend
+        self._last_size = size
+        self.renderer = Renderer(prepared, backend)
         self.renderer_generation = result.generation
         return self.renderer
 
     def _release_renderer(self) -> None:
-        self.renderer.backend.close()
+        for backend in self.backends.values():
+            backend.close()
+        self.backends = {}
         self.renderer = None
 
     def _frame(self) -> None:
@@ -340,8 +355,7 @@ class ViewerApp:
 
     def close(self) -> None:
         self.worker.stop()
-        if self.renderer is not None:
-            self._release_renderer()
+        self._release_renderer()
         self.display.release()
         self.overlay.release()
         self.window.close()

@@ -33,7 +33,9 @@ leaves ``radiance`` at 0, so the caller keeps the CPU's surface shading.
 
 from __future__ import annotations
 
+import functools
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import moderngl
@@ -337,14 +339,30 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
     regions : tuple of MediumRegion (empty when a reason is given)
     reason : None, or why this scene's light legs cannot be done analytically
     """
+    return regions_seen_from(boundary_regions(prepared), prepared)
+
+
+@dataclass(frozen=True)
+class BoundaryRegion:
+    """A boundary between media of different σt, as `medium_regions` models it, before the
+    camera is placed: `region` (or why it cannot be one), whether it is opaque, and how to
+    tell whether a point is inside it (`inside`)."""
+
+    region: MediumRegion | str
+    opaque: bool
+    inside: Callable[[np.ndarray], bool]
+
+
+def boundary_regions(prepared: PreparedScene) -> tuple[BoundaryRegion, ...] | str:
+    """The camera-independent part of `medium_regions` (the polytopes' planes are the costly
+    part), or why a boundary cannot be modelled."""
     scene = prepared.scene
     surfaces = prepared.surfaces
     media = prepared.media
     # Grid media vary inside their box: their part of a light leg comes from the light-space
     # deep shadow maps (passes/surface_grid.glsl), so here they count as vacuum.
     sigma = np.concatenate([media.sigma_t_uniform, np.zeros((1, 3))])  # index -1: vacuum
-    eye = prepared.camera.position
-    regions: list[MediumRegion] = []
+    out: list[BoundaryRegion] = []
     for s, label in enumerate(surfaces.labels):
         back, front = surfaces.back_medium[s], surfaces.front_medium[s]
         diff = sigma[back] - sigma[front]
@@ -360,29 +378,43 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
         else:
             geometry = scene.shapes[index].geometry
         region: MediumRegion | str
+        inside: Callable[[np.ndarray], bool]
         if isinstance(geometry, m.AABB | m.BoxShape):
             lo, hi = np.asarray(geometry.min, float), np.asarray(geometry.max, float)
-            camera_inside = bool(np.all((eye > lo) & (eye < hi)))
+            inside = functools.partial(_inside_box, lo, hi)
             region = MediumRegion(REGION_BOX, lo, hi, 0.0, diff, np.zeros((0, 4)), label)
         elif isinstance(geometry, m.Sphere):
             center = np.asarray(geometry.center, float)
             poly = _polytope(tris, normals, center, label)
             if isinstance(poly, str):
-                return (), poly
+                return poly
             planes, radius = poly
-            camera_inside = not np.any(planes[:, :3] @ (eye - center) > planes[:, 3])
+            inside = functools.partial(_inside_planes, center, planes)
             region = MediumRegion(REGION_POLYTOPE, center, center, radius, diff, planes, label)
         else:
-            camera_inside = _inside_mesh(tris, eye)
+            inside = functools.partial(_inside_mesh, tris)
             region = (
                 f"{_side_names(prepared, s)} bounded by the mesh of {label}: light-leg "
                 "transmittance through a mesh boundary has no analytic form on the GPU"
             )
-        if surfaces.kind[s] != NULL and not camera_inside:
+        out.append(BoundaryRegion(region, bool(surfaces.kind[s] != NULL), inside))
+    return tuple(out)
+
+
+def regions_seen_from(
+    boundaries: tuple[BoundaryRegion, ...] | str, prepared: PreparedScene
+) -> tuple[tuple[MediumRegion, ...], str | None]:
+    """`medium_regions` for `prepared`'s camera, from its `boundary_regions`."""
+    if isinstance(boundaries, str):
+        return (), boundaries
+    eye = prepared.camera.position
+    regions: list[MediumRegion] = []
+    for boundary in boundaries:
+        if boundary.opaque and not boundary.inside(eye):
             continue  # opaque, and the camera outside it: no visible leg crosses it
-        if isinstance(region, str):
-            return (), region
-        regions.append(region)
+        if isinstance(boundary.region, str):
+            return (), boundary.region
+        regions.append(boundary.region)
     if len(regions) > MAX_MEDIUM_REGIONS:
         raise ValueError(
             f"{prepared.scene.source}: {len(regions)} medium boundaries "
@@ -390,6 +422,14 @@ def medium_regions(prepared: PreparedScene) -> tuple[tuple[MediumRegion, ...], s
             f"{MAX_MEDIUM_REGIONS}; render with the CPU surface shading or merge media"
         )
     return tuple(regions), None
+
+
+def _inside_box(lo: np.ndarray, hi: np.ndarray, point: np.ndarray) -> bool:
+    return bool(np.all((point > lo) & (point < hi)))
+
+
+def _inside_planes(center: np.ndarray, planes: np.ndarray, point: np.ndarray) -> bool:
+    return not np.any(planes[:, :3] @ (point - center) > planes[:, 3])
 
 
 def _side_names(prepared: PreparedScene, surface: int) -> str:
@@ -688,7 +728,8 @@ class SurfacePass:
         else:
             self._geometry_corners = np.zeros((1, 3))
 
-        regions, reason = medium_regions(prepared)
+        self._boundaries = boundary_regions(prepared)
+        regions, reason = regions_seen_from(self._boundaries, prepared)
         self.supported = reason is None
         self.unsupported_reason = reason
         self.regions = regions
@@ -739,6 +780,7 @@ class SurfacePass:
 
         # Shadow maps, once: the scene and its lights do not move; none where no diffuse
         # surface can receive direct light (the plan's shadow_maps stage).
+        self._forced_resolution = shadow_resolution
         self.shadow_maps: tuple[ShadowMap, ...] = ()
         if self.supported and bool(np.any(prepared.surfaces.kind == DIFFUSE)):
             max_texture = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
@@ -754,6 +796,29 @@ class SurfacePass:
                 )
                 for i in range(prepared.lights.count)
             )
+
+    def adopt(self, prepared: PreparedScene) -> bool:
+        """Take `prepared`, another view of the same world at the same film size, keeping
+        every GL resource (triangles, lights, regions, shadow maps), where nothing here
+        depends on what changed: False (and nothing changed) where the camera moved into or
+        out of an opaque boundary between media (the regions change) or a shadow map would
+        now be sized differently (`shadow_map_resolution`), so the result always equals a pass
+        built for `prepared` from scratch."""
+        cam = prepared.camera
+        if prepared.engine is not self.prepared.engine or (cam.width, cam.height) != self.size:
+            return False
+        regions, reason = regions_seen_from(self._boundaries, prepared)
+        if reason != self.unsupported_reason or len(regions) != len(self.regions) or any(
+            a is not b for a, b in zip(regions, self.regions, strict=True)
+        ):
+            return False  # the camera moved into or out of an opaque boundary
+        if self._forced_resolution is None and any(
+            smap.resolution != shadow_map_resolution(prepared, i)
+            for i, smap in enumerate(self.shadow_maps)
+        ):
+            return False
+        self.prepared = prepared
+        return True
 
     def _defines(self) -> dict[str, DefineValue]:
         return {
