@@ -157,6 +157,47 @@ def pipeline_lines(prepared: PreparedScene, paths: int,
     return lines
 
 
+def camera_move_lines(prepared: PreparedScene, paths: int) -> list[str]:
+    """The viewer's cost of a camera move: the time from the move to its first pass (prepare
+    the new view, a backend for it, one pass) against a steady pass, with the backend kept
+    (`prepare(reuse=)`, `GpuBackend.adopt`, as the viewer does) and rebuilt from scratch."""
+    scene = replace(prepared.scene, render=replace(prepared.settings, beams_per_pass=paths))
+    first = prepare(scene)
+    cam = scene.camera
+    step = 0.01 * first.extent
+    moved = replace(scene, camera=replace(cam, position=tuple(
+        float(x) + step for x in cam.position)))
+    backend = GpuBackend(first)
+    try:
+        renderer = Renderer(first, backend)
+        renderer.run_pass(1)  # warm-up: shader compiles, buffer growth
+        steady = _best_of(2, lambda: renderer.run_pass(2))
+        t0 = time.perf_counter()
+        view = prepare(moved, reuse=first)
+        kept = backend.adopt(view)
+        if not kept:
+            backend.close()
+            backend = GpuBackend(view)
+        Renderer(view, backend).run_pass(1)
+        adopted = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fresh_view = prepare(moved)
+        fresh = GpuBackend(fresh_view, backend.ctx)
+        try:
+            Renderer(fresh_view, fresh).run_pass(1)
+        finally:
+            fresh.close()
+        rebuilt = time.perf_counter() - t0
+    finally:
+        backend.close()
+    return ["", f"Camera move ({paths} light paths per pass; steady pass {steady * 1e3:.0f} ms):",
+            "", "| ratio | value |", "|---|---|",
+            f"| camera move: first new pass ÷ steady pass | {adopted / steady:.2f}"
+            + (" |" if kept else " (the backend could not be kept) |"),
+            f"| camera move, everything rebuilt: first new pass ÷ steady pass | "
+            f"{rebuilt / steady:.2f} |"]
+
+
 def peak_rss_mb() -> float:
     """Peak resident set size of this process so far, MB (getrusage's ru_maxrss: KiB on
     Linux, bytes on macOS). GL driver memory (llvmpipe's textures, JIT code) is native, so
@@ -196,6 +237,7 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
                      f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} | "
                      f"{row.shaded_fragments / 1e6:.2f} | {row.contributing_fraction:.3f} |")
     lines += pipeline_lines(prepared, min(10_000, max(path_counts)))
+    lines += camera_move_lines(prepared, min(10_000, max(path_counts)))
     lines += ["", _peak_line(scene, size)]
     return "\n".join(lines)
 
