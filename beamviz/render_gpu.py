@@ -1,16 +1,19 @@
-"""The GPU backend: the CPU traces the pass's camera rays through the media, the GPU draws
-the surfaces and rasterizes the beams.
+"""The GPU backend: the GPU finds the camera rays' media, draws the surfaces and rasterizes
+the beams.
 
-Per pass: the camera rays' medium boundaries and optical depth are traced on the CPU (the
-course's hybrid "CPU camera tracing" stage) and uploaded per pixel; the surface pass
-rasterizes the surfaces (visible distance, direct light with shadow maps and transmittance
-on both legs: analytic through homogeneous media, light-space deep shadow maps through
-grids); the beams are packed eye-relative into a reused instance buffer and the splat
+Per pass: the surface pass rasterizes the visible distance; the camera-media pass
+rasterizes the invisible medium boundaries with the same camera and turns each pixel's
+crossings into its optical-depth layers (gpu/passes/camera_media); the surface pass then
+shades the seen surfaces (direct light with shadow maps and transmittance on both legs:
+analytic through homogeneous media, light-space deep shadow maps through grids); the beams
+are packed eye-relative into a reused instance buffer and the splat
 pass draws them, occluded by the surface distance, into an RGBA32F target; the targets are
 read back and added to the float64 running sum. Surface photons, where the plan stores
 them, are splatted onto the visible diffuse surfaces into the same target
 (gpu/passes/surface_photons). Scenes whose surface lighting the GPU cannot
-do (media bounded by meshes) keep the CPU's surface shading.
+do (media bounded by meshes) keep the CPU's camera walk and surface shading (the course's
+hybrid "CPU camera tracing" stage). `adopt` takes a new view of the same world, keeping
+every GL resource (the viewer's camera moves).
 
 With `estimator="bp2d"` the medium term is the Beam×Point 2D estimate instead: the pass's
 volume photons are splatted as discs (gpu/passes/points) in place of the beams, with the
