@@ -3,12 +3,11 @@ BENCHMARKS.md)."""
 
 from __future__ import annotations
 
+import subprocess
 import sys
+from pathlib import Path
 
-import numpy as np
 import pytest
-
-from beamviz.bench import peak_rss_mb
 
 
 def _status_mb(key: str) -> float:
@@ -18,15 +17,27 @@ def _status_mb(key: str) -> float:
     raise KeyError(key)
 
 
+_PROBE = """
+import numpy as np
+from beamviz.bench import peak_rss_mb
+from tests.unit.test_bench import _status_mb
+before = peak_rss_mb()
+hwm_before = _status_mb("VmHWM")
+block = np.ones(256 * 2**20 // 8)
+print(before, hwm_before, peak_rss_mb(), _status_mb("VmHWM"), _status_mb("VmRSS"))
+"""
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
 def test_peak_rss_is_the_kernels_high_water_mark() -> None:
     # The kernel's own peak (VmHWM) is the independent answer; a 256 MB array touched page by
-    # page must raise both by about its size.
-    before = peak_rss_mb()
-    assert abs(before - _status_mb("VmHWM")) < 2.0
-    block = np.ones(256 * 2**20 // 8)
-    after = peak_rss_mb()
-    assert abs(after - _status_mb("VmHWM")) < 2.0
-    assert after >= _status_mb("VmRSS") - 2.0
-    assert after - before > 200 or before > _status_mb("VmRSS") + 256
-    del block
+    # page must raise both by about its size. A fresh process, so that no earlier test's
+    # peak hides the rise.
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", _PROBE], cwd=root, check=True,
+                         capture_output=True, text=True).stdout
+    before, hwm_before, after, hwm_after, rss = map(float, out.split())
+    assert abs(before - hwm_before) < 2.0
+    assert abs(after - hwm_after) < 2.0
+    assert after >= rss - 2.0
+    assert after - before > 200
