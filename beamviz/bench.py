@@ -119,12 +119,12 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
 PIPELINE_PASSES = 4  # passes of the timed progressive run (after one warm-up pass)
 
 
-def pipeline_lines(prepared: PreparedScene, paths: int,
-                   passes: int = PIPELINE_PASSES) -> list[str]:
+def pipeline_rows(prepared: PreparedScene, paths: int,
+                  passes: int = PIPELINE_PASSES) -> list[tuple[str, str]]:
     """Stage times per pass of a progressive GPU render (`Renderer.run`, which shoots the
     next pass while the GPU draws this one) and the ratios the critical path is judged by:
     the pass wall time against its slowest stage, and the CPU work of the GPU stage
-    (camera rays, upload packing, readback) against its raster time."""
+    (camera rays, upload packing, readback, accumulation) against its raster time."""
     scene = replace(prepared.scene, render=replace(prepared.settings, beams_per_pass=paths))
     p = replace(prepared, scene=scene)
     renderer = Renderer(p, GpuBackend(p))
@@ -141,23 +141,19 @@ def pipeline_lines(prepared: PreparedScene, paths: int,
         gpu = (renderer.counters.values["Time/gpu s"] - counters["Time/gpu s"]) / passes
     finally:
         renderer.close()
-    cpu_side = stages.get("camera", 0.0) + stages.get("upload", 0.0) + stages.get(
-        "readback", 0.0) + max(gpu - sum(stages.values()), 0.0)
-    rows = [("shoot (worker thread)", shoot), *((f"gpu backend: {k}", v)
-                                               for k, v in stages.items()),
-            ("gpu backend: accumulate and firewall", max(gpu - sum(stages.values()), 0.0)),
-            ("pass wall", wall)]
-    lines = ["", f"Progressive GPU render, {paths} light paths per pass, {passes} passes:", "",
-             "| stage | ms per pass |", "|---|---|"]
-    lines += [f"| {name} | {seconds * 1e3:.1f} |" for name, seconds in rows]
-    lines += ["", "| ratio | value |", "|---|---|",
-              f"| pass wall ÷ slowest stage | {wall / max(shoot, gpu):.2f} |",
-              f"| CPU outside shooting ÷ raster | "
-              f"{cpu_side / max(stages.get('raster', 0.0), 1e-12):.3f} |"]
-    return lines
+    accumulate = max(gpu - sum(stages.values()), 0.0)
+    cpu_side = sum(stages.get(k, 0.0) for k in ("camera", "upload", "readback")) + accumulate
+    ms = [(f"{name} ms per pass", f"{seconds * 1e3:.1f}") for name, seconds in (
+        ("shoot (worker thread)", shoot),
+        *((f"gpu backend: {k}", v) for k, v in stages.items()),
+        ("gpu backend: accumulate and firewall", accumulate), ("pass wall", wall))]
+    return [*ms, ("pass wall ÷ slowest stage", f"{wall / max(shoot, gpu):.2f}"),
+            ("CPU outside shooting ms per pass", f"{cpu_side * 1e3:.1f}"),
+            ("CPU outside shooting ÷ raster",
+             f"{cpu_side / max(stages.get('raster', 0.0), 1e-12):.3f}")]
 
 
-def camera_move_lines(prepared: PreparedScene, paths: int) -> list[str]:
+def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str]]:
     """The viewer's cost of a camera move: the time from the move to its first pass (prepare
     the new view, a backend for it, one pass) against a steady pass, with the backend kept
     (`prepare(reuse=)`, `GpuBackend.adopt`, as the viewer does) and rebuilt from scratch."""
@@ -190,12 +186,10 @@ def camera_move_lines(prepared: PreparedScene, paths: int) -> list[str]:
         rebuilt = time.perf_counter() - t0
     finally:
         backend.close()
-    return ["", f"Camera move ({paths} light paths per pass; steady pass {steady * 1e3:.0f} ms):",
-            "", "| ratio | value |", "|---|---|",
-            f"| camera move: first new pass ÷ steady pass | {adopted / steady:.2f}"
-            + (" |" if kept else " (the backend could not be kept) |"),
-            f"| camera move, everything rebuilt: first new pass ÷ steady pass | "
-            f"{rebuilt / steady:.2f} |"]
+    note = "" if kept else " (the backend could not be kept)"
+    return [("camera move: first new pass ÷ steady pass", f"{adopted / steady:.2f}{note}"),
+            ("camera move, everything rebuilt: first new pass ÷ steady pass",
+             f"{rebuilt / steady:.2f}")]
 
 
 def peak_rss_mb() -> float:
@@ -225,20 +219,33 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         f"| Embree nearest hits (random rays from the lights) | {rays / 1e6:.2f} M rays/s |",
         f"| shooter, {max(path_counts)} light paths per pass | {beams_s / 1e6:.3f} M beams/s, "
         f"{paths_s / 1e6:.3f} M paths/s |",
-        f"| shooter beams/s ÷ raw ray-cast rate | {beams_s / rays:.3f} |",
         "",
         "| light paths/pass | beams/pass | beam pass ms | M beams/s | plain fill ms | "
         "beam ÷ plain | M fragments shaded | contributing fraction |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for row in gpu_rows(prepared, path_counts):
+    rows = gpu_rows(prepared, path_counts)
+    for row in rows:
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
                      f"{row.ms_per_pass / row.plain_ms_per_pass:.2f} | "
                      f"{row.shaded_fragments / 1e6:.2f} | {row.contributing_fraction:.3f} |")
-    lines += pipeline_lines(prepared, min(10_000, max(path_counts)))
-    lines += camera_move_lines(prepared, min(10_000, max(path_counts)))
-    lines += ["", _peak_line(scene, size)]
+    # The critical path in one table, under stable labels.
+    paths = min(10_000, max(path_counts))
+    widest = max(rows, key=lambda row: row.paths)
+    summary = [
+        *pipeline_rows(prepared, paths),
+        ("shooter beams/s ÷ raw ray-cast rate", f"{beams_s / rays:.3f}"),
+        (f"beam ÷ plain ({widest.paths} light paths)",
+         f"{widest.ms_per_pass / widest.plain_ms_per_pass:.2f}"),
+        (f"contributing fraction of shaded beam fragments ({widest.paths} light paths)",
+         f"{widest.contributing_fraction:.3f}"),
+        *camera_move_rows(prepared, paths),
+        ("peak RSS of the run, MB", f"{peak_rss_mb():.0f}"),
+    ]
+    lines += ["", f"Critical path, {paths} light paths per pass:", "",
+              "| measure | value |", "|---|---|"]
+    lines += [f"| {label} | {value} |" for label, value in summary]
     return "\n".join(lines)
 
 
