@@ -41,6 +41,11 @@ class Backend(Protocol):
                     surface_photons: SurfacePhotonBatch | None = None,
                     surface_radius: float = 0.0) -> np.ndarray: ...
 
+    def pack_ahead(self, batches: tuple, camera: PinholeCamera) -> None:
+        """Prepare a coming pass's photon batches for `camera` (called on the shooting
+        thread: no GL), or nothing."""
+        ...
+
     def close(self) -> None: ...
 
 
@@ -207,9 +212,13 @@ class Renderer:
         return self.average.passes
 
     def _timed_shot(self, pass_index: int) -> tuple[ShotPass, float]:
+        """Shoot pass i and let the backend pack its photons for that pass's camera (both on
+        the shooting thread when `run` overlaps the passes)."""
         t0 = time.perf_counter()
         shot = shoot_for_pass(self.prepared, pass_index, needs_points=self.backend.needs_points,
                               shoot=self.shoot)
+        self.backend.pack_ahead((shot.beams, shot.points, shot.surface_photons),
+                                pass_camera(self.prepared, pass_index))
         return shot, time.perf_counter() - t0
 
     @property

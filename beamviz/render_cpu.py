@@ -130,5 +130,8 @@ class CpuBackend:
         radiance = self.estimator.evaluate(inputs)
         return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
 
+    def pack_ahead(self, batches: tuple, camera: PinholeCamera) -> None:
+        """Nothing to prepare: the CPU reads the batches as they are."""
+
     def close(self) -> None:
         """Nothing to release (the interface matches the GPU backend)."""

@@ -53,6 +53,17 @@ from beamviz.shoot.rng import (
     pass_rng,
 )
 
+AHEAD_KEPT = 6  # packed batches kept for coming passes (two passes of three kinds)
+
+
+def _pack(batch, eye: np.ndarray, media) -> np.ndarray:
+    """GPU instance records of a beam, volume-photon or surface-photon batch for `eye`."""
+    if isinstance(batch, BeamBatch):
+        return pack_beams(batch, eye, media)
+    if isinstance(batch, PointBatch):
+        return pack_points(batch, eye, media)
+    return pack_surface_photons(batch, eye)
+
 
 class GpuBackend:
     """Evaluates pass images with OpenGL (see the module docstring)."""
@@ -98,6 +109,7 @@ class GpuBackend:
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         self.stage_seconds: dict[str, float] = defaultdict(float)
         self.surface_photon_pass: SurfacePhotonPass | None = None  # made on first use
+        self._ahead: dict[tuple, tuple] = {}  # (id(batch), eye) -> (batch, records)
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -135,11 +147,10 @@ class GpuBackend:
                     rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS),
                     max_texels=max(cam.width, cam.height)))
         if self.point_pass is not None:
-            self.point_pass.upload(pack_points(
-                points if points is not None else PointBatch.concatenate([]), cam.position,
-                p.media))
+            points = points if points is not None else PointBatch.concatenate([])
+            self.point_pass.upload(self._packed(points, cam))
         else:
-            self.beam_pass.upload(pack_beams(beams, cam.position, p.media))
+            self.beam_pass.upload(self._packed(beams, cam))
         t2 = clock()
         self.surface_pass.draw_visibility(cam, jitter, self.near, self.far)
         if self.camera_media is not None:
@@ -177,9 +188,27 @@ class GpuBackend:
         if self.surface_photon_pass is None:
             self.surface_photon_pass = SurfacePhotonPass(
                 self.ctx, self.shaders, kernel=self.prepared.settings.kernel, grid=self.grid)
-        self.surface_photon_pass.upload(pack_surface_photons(photons, camera.position))
+        self.surface_photon_pass.upload(self._packed(photons, camera))
         self.surface_photon_pass.execute(self.target, self.surface_pass, self.camera_textures,
                                          camera, radius, jitter, self.near, self.far)
+
+    def pack_ahead(self, batches: tuple, camera: PinholeCamera) -> None:
+        """Pack a coming pass's photon batches into GPU instance records now (numpy only, no
+        GL: safe on the renderer's shooting thread), so that `render_pass` finds them made
+        and its critical path holds only the upload."""
+        for batch in batches:
+            if batch is not None and len(batch):
+                key = (id(batch), tuple(camera.position))
+                self._ahead[key] = (batch, _pack(batch, camera.position, self.prepared.media))
+        while len(self._ahead) > AHEAD_KEPT:  # records made for passes that never ran
+            self._ahead.pop(next(iter(self._ahead)))
+
+    def _packed(self, batch, camera: PinholeCamera) -> np.ndarray:
+        """`batch`'s instance records for `camera`: made ahead by `pack_ahead`, else now."""
+        made = self._ahead.pop((id(batch), tuple(camera.position)), None)
+        if made is not None and made[0] is batch:
+            return made[1]
+        return _pack(batch, camera.position, self.prepared.media)
 
     def build_shadow_map(self, pass_index: int, radius: float,
                          camera: PinholeCamera) -> ShadowMapPass:

@@ -40,6 +40,9 @@ class RecordingBackend:
                                       surface_photons=surface_photons,
                                       surface_radius=surface_radius)
 
+    def pack_ahead(self, batches, camera) -> None:
+        self.inner.pack_ahead(batches, camera)
+
     def close(self) -> None:
         self.inner.close()
 
