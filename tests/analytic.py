@@ -16,6 +16,15 @@ def hg(cos: np.ndarray, g: float) -> np.ndarray:
     return (1 - g * g) / (4 * np.pi * (1 + g * g - 2 * g * cos) ** 1.5)
 
 
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """n unit vectors (n, 3) spread evenly over the sphere (a Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    s = np.sqrt(1 - z * z)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
+
+
 def ray_box_exit(eye: np.ndarray, dirs: np.ndarray, lo, hi) -> np.ndarray:
     """Distance (N,) from an eye inside the box to where each ray leaves it."""
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -83,12 +83,7 @@ class CameraTextures:
         tau = used_walk.cumulative_depth(sigma_t)
         packed = np.concatenate([walk.boundary_t[:, :layers, None], tau], axis=2)
         packed = packed.reshape(height, width, layers, 4).transpose(2, 0, 1, 3)[:, ::-1]
-        if self.depth_layers is None or self.layers != layers:
-            if self.depth_layers is not None:
-                self.depth_layers.release()
-            self.depth_layers = self.ctx.texture_array((width, height, layers), 4, dtype="f4")
-            self.depth_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self.layers = layers
+        self._ensure_depth_layers(layers)
         self.depth_layers.write(np.ascontiguousarray(packed, np.float32).tobytes())
         if scatters is not None:
             self._upload_scatters(walk, scatters, layers)
@@ -96,18 +91,27 @@ class CameraTextures:
     def allocate_layers(self, layers: int) -> None:
         """Depth and scattering layers for `layers` boundaries, written on the GPU
         (beamviz.gpu.passes.camera_media) instead of uploaded from a CPU walk."""
-        width, height = self.size
+        self._ensure_depth_layers(layers)
+        self._ensure_scatter_layers(layers)
+
+    def _ensure_depth_layers(self, layers: int) -> None:
         if self.depth_layers is None or self.layers != layers:
             if self.depth_layers is not None:
                 self.depth_layers.release()
-            self.depth_layers = self.ctx.texture_array((width, height, layers), 4, dtype="f4")
-            self.depth_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.depth_layers = self._array(layers, 4)
             self.layers = layers
+
+    def _ensure_scatter_layers(self, layers: int) -> None:
         if self.scatter_layers is None or self.scatter_layers.size[2] != layers:
             if self.scatter_layers is not None:
                 self.scatter_layers.release()
-            self.scatter_layers = self.ctx.texture_array((width, height, layers), 1, dtype="f4")
-            self.scatter_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.scatter_layers = self._array(layers, 1)
+
+    def _array(self, layers: int, components: int) -> moderngl.TextureArray:
+        width, height = self.size
+        array = self.ctx.texture_array((width, height, layers), components, dtype="f4")
+        array.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        return array
 
     def _upload_scatters(self, walk: Walk, scatters: np.ndarray, layers: int) -> None:
         width, height = self.size
@@ -115,11 +119,7 @@ class CameraTextures:
         flags = np.zeros((len(walk.end_t), layers), np.float32)
         flags[:, :layers - 1] = table[walk.medium[:, :layers - 1]]
         flags = flags.reshape(height, width, layers).transpose(2, 0, 1)[:, ::-1]
-        if self.scatter_layers is None or self.scatter_layers.size[2] != layers:
-            if self.scatter_layers is not None:
-                self.scatter_layers.release()
-            self.scatter_layers = self.ctx.texture_array((width, height, layers), 1, dtype="f4")
-            self.scatter_layers.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._ensure_scatter_layers(layers)
         self.scatter_layers.write(np.ascontiguousarray(flags).tobytes())
 
     def bind_depth(self, unit: int) -> None:

@@ -20,6 +20,7 @@ from beamviz.scene import geometry
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import VACUUM, prepare
 from beamviz.shoot.shooter import shoot_pass
+from tests.analytic import fibonacci_sphere
 
 LO, HI = np.array([-1.0, 0.0, -1.0]), np.array([1.0, 2.0, 1.0])
 LIGHT = np.array([0.2, 0.7, -0.1])
@@ -27,16 +28,8 @@ SIGMA = 0.6
 PATHS = 40000
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    z = 1 - 2 * i / n
-    phi = np.pi * (1 + 5**0.5) * i
-    s = np.sqrt(1 - z * z)
-    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
-
-
 def _leave_probability() -> float:
-    dirs = _fibonacci_sphere(400000)
+    dirs = fibonacci_sphere(400000)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.maximum((LO - LIGHT) / dirs, (HI - LIGHT) / dirs)
     return float(np.mean(np.exp(-SIGMA * np.nanmin(t, axis=1))))

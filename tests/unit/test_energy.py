@@ -8,17 +8,10 @@ import numpy as np
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
+from tests.analytic import fibonacci_sphere
 from tests.scenes import fog_box
 
 REPO_SCENE = "scenes/spotlight_fog.toml"
-
-
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    z = 1 - 2 * i / n
-    phi = np.pi * (1 + 5**0.5) * i
-    s = np.sqrt(1 - z * z)
-    return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
 
 
 def test_ledger_balances_on_bundled_scene():
@@ -46,7 +39,7 @@ def test_pure_absorber_escape_matches_closed_form():
     scene = fog_box(**{"medium.0.sigma_a": [sigma] * 3, "medium.0.sigma_s": [0.0] * 3,
                        "light.0.position": light.tolist(), "render.beams_per_pass": 200000})
     ledger = shoot_pass(prepare(scene), 1).ledger
-    dirs = _fibonacci_sphere(400000)
+    dirs = fibonacci_sphere(400000)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.maximum((-4.0 - light) / dirs, (4.0 - light) / dirs)
     exit_len = np.nanmin(t, axis=1)
