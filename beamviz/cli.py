@@ -1,4 +1,5 @@
-"""The `beamviz` command: render | info | bench. Bad input exits 2 with one line."""
+"""The `beamviz` command: render, view, info, scenes, bench, compare, reference, converge.
+Bad input exits 2 with one line."""
 
 from __future__ import annotations
 
@@ -75,17 +76,30 @@ def _alpha(text: str) -> float:
     return value
 
 
+def _scene(text: str) -> Path:
+    """A scene argument: a file path, or the name of a bundled scene (`beamviz scenes`)."""
+    from beamviz.resources import find_scene
+
+    try:
+        return find_scene(text)
+    except FileNotFoundError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's own exit code is 2 as well
         self.exit(EXIT_INPUT, f"beamviz: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from beamviz import __version__
+
     parser = _Parser(prog="beamviz", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"beamviz {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     render = sub.add_parser("render", help="render a scene headless to EXR (and PNG)")
-    render.add_argument("scene", type=Path, help="scene file (TOML)")
+    render.add_argument("scene", type=_scene, help="scene file (TOML) or bundled scene name")
     render.add_argument("-o", "--output", type=Path, required=True, help="linear EXR output")
     render.add_argument("--png", type=Path, help="also write a tonemapped PNG")
     render.add_argument("--exposure", type=_number, default=0.0, help="PNG exposure in stops")
@@ -120,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
     view = sub.add_parser("view", help="open the interactive viewer (glfw window)")
-    view.add_argument("scene", type=Path)
+    view.add_argument("scene", type=_scene, help="scene file (TOML) or bundled scene name")
     view.add_argument("--script", type=Path, help="timed input events (JSON lines), for tests")
     view.add_argument("--save-dir", type=Path, default=Path("."),
                       help="where the S key saves EXR + PNG")
@@ -134,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "each way (1: always full resolution; default 2)")
 
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
-    bench.add_argument("scene", type=Path, nargs="?", help="default: the bundled spotlight_fog")
+    bench.add_argument("scene", type=_scene, nargs="?",
+                       help="scene file or bundled scene name (default: spotlight_fog)")
     bench.add_argument("--size", type=_pixels, default=512, help="image side in pixels")
     bench.add_argument("--paths", default="1000,10000,100000",
                        help="comma-separated light paths per pass to time")
@@ -144,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare", help="render a scene with several estimators and "
                                               "compare time and error")
-    compare.add_argument("scene", type=Path)
+    compare.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     compare.add_argument("--estimators", default="bb1d,bp2d,pp3d",
                          help="comma-separated: pp3d, bp2d, bp3d, pb3d, pb2d, bb3d, "
                               "bb2d-query, bb2d-beam, bb1d")
@@ -167,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     reference = sub.add_parser("reference", help="render a Mitsuba 3 reference of a scene "
                                                   "(the reference extra)")
-    reference.add_argument("scene", type=Path)
+    reference.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     reference.add_argument("-o", "--output", type=Path, required=True, help="reference EXR")
     reference.add_argument("--spp", type=_positive_int, default=256, help="samples per pixel")
     reference.add_argument("--variant", help="Mitsuba variant (default scalar_rgb, which always "
@@ -175,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     converge = sub.add_parser("converge", help="error against a reference vs seconds, per "
                                                 "setting (CSV, plot, time-to-error table)")
-    converge.add_argument("scene", type=Path)
+    converge.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     converge.add_argument("--reference", type=Path, help="reference EXR (default: Mitsuba)")
     converge.add_argument("--time-budget", type=_positive_float, required=True,
                           metavar="SECONDS", help="seconds per setting")
@@ -189,7 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     converge.add_argument("--out", type=Path, default=Path("converge"))
 
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
-    info.add_argument("scene", type=Path)
+    info.add_argument("scene", type=_scene, help="scene file or bundled scene name")
+    sub.add_parser("scenes", help="list the bundled scenes, one line each")
     return parser
 
 
@@ -473,12 +489,23 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenes(args: argparse.Namespace) -> int:
+    from beamviz.resources import bundled_scenes, scene_summary
+
+    scenes = bundled_scenes()
+    width = max(map(len, scenes), default=0)
+    for name, path in scenes.items():
+        print(f"{name:<{width}}  {scene_summary(path)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
         commands = {"render": _render, "info": _info, "bench": _bench, "view": _view,
-                    "compare": _compare, "reference": _reference, "converge": _converge}
+                    "compare": _compare, "reference": _reference, "converge": _converge,
+                    "scenes": _scenes}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)

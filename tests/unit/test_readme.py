@@ -16,7 +16,9 @@ def _commands() -> list[str]:
 
 def test_readme_starts_with_render_and_test_commands():
     render, test = _commands()
-    assert "beamviz render scenes/" in render and "setup.sh" in render
+    scene = render.split("beamviz render ", 1)[1].split()[0]
+    assert (ROOT / "scenes" / f"{scene}.toml").is_file(), f"{scene}: not a bundled scene"
+    assert "setup.sh" in render
     assert "pytest" in test and "setup.sh --test" in test
 
 
