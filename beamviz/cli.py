@@ -454,6 +454,13 @@ def _reference(args: argparse.Namespace) -> int:
 
 def _converge(args: argparse.Namespace) -> int:
     from beamviz.accuracy.converge import run_converge
+    from beamviz.accuracy.plots import require_matplotlib
+
+    require_matplotlib()  # the extras it ends with, before any work
+    if args.reference is None:
+        from beamviz.accuracy.reference import import_mitsuba
+
+        import_mitsuba()
 
     vary: dict[str, list] = {}
     for item in args.vary:

@@ -15,8 +15,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from beamviz.errors import BeamvizInputError
+
 if TYPE_CHECKING:
     from beamviz.accuracy.converge import Curve
+
+
+def require_matplotlib() -> None:
+    """Raise a one-line input error naming the extra when matplotlib is missing, so that a
+    command that ends in plots refuses before it does any work."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as err:
+        raise BeamvizInputError(
+            f"matplotlib is needed for the plots ({err}); install the reference extra: "
+            "pip install 'beamviz[reference]'") from None
 
 
 def _figure(width: float, height: float):

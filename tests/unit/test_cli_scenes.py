@@ -59,3 +59,17 @@ def test_version_and_the_help_lists_every_command(capsys):
     for command in ("render", "view", "info", "scenes", "bench", "compare", "reference",
                     "converge"):
         assert f"    {command}" in help_text, command
+
+
+@pytest.mark.parametrize("missing", ["matplotlib", "mitsuba"])
+def test_converge_without_its_extra_refuses_before_any_work(tmp_path, monkeypatch, capsys,
+                                                            missing):
+    import sys
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setitem(sys.modules, missing, None)  # `import` of it now fails
+    assert cli.main(["converge", "spotlight_fog", "--time-budget", "1",
+                     "--out", "conv"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "beamviz[reference]" in err[0] and missing in err[0].lower()
+    assert not (tmp_path / "conv").exists()
