@@ -2,14 +2,17 @@
 
 A beam is a segment x(v) = origin + v·direction, 0 ≤ v ≤ length, carrying `power` at its
 start (uncollided flux; Tr_b(v) is applied by the estimator). Power is already divided by the
-number of light paths of the pass. The firewall in `BeamBatch.build` drops beams that would
-poison a running average (non-finite values, zero power, zero length) and counts them.
+number of light paths of the pass. The firewall (`BeamBatch.from_records`, which `build`
+calls) drops beams that would poison a running average (non-finite values, zero power, zero
+length) and counts them.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -51,19 +54,23 @@ class BeamBatch(_Records):
 
     @staticmethod
     def build(origin, direction, length, power, medium, bounce, path) -> BeamBatch:
-        """Assemble a batch and apply the firewall (invariants: finite, length > 0,
-        power ≥ 0 and not all zero)."""
-        data = np.zeros(len(length), BEAM_DTYPE)
+        """Assemble a batch from its columns and apply the firewall (`from_records`)."""
+        data = np.empty(len(length), BEAM_DTYPE)
         data["origin"], data["direction"], data["length"] = origin, direction, length
         data["power"], data["medium"], data["bounce"], data["path"] = power, medium, bounce, path
-        finite = (np.all(np.isfinite(data["origin"]), axis=1)
-                  & np.all(np.isfinite(data["direction"]), axis=1)
-                  & np.isfinite(data["length"]) & np.all(np.isfinite(data["power"]), axis=1))
-        data["power"][~finite] = 0.0
-        nonempty = (data["length"] > 0) & np.all(data["power"] >= 0, axis=1) \
-            & np.any(data["power"] > 0, axis=1)
-        keep = finite & nonempty
-        return BeamBatch(data[keep], int((~finite).sum()), int((finite & ~nonempty).sum()))
+        return BeamBatch.from_records(data)
+
+    @staticmethod
+    def from_records(data: np.ndarray) -> BeamBatch:
+        """The firewall over filled `BEAM_DTYPE` records (invariants: finite, length > 0,
+        power ≥ 0 and not all zero): the records themselves when all pass, else a copy of
+        those that do. A non-finite beam counts as non-finite whatever else it breaks."""
+        keep = np.empty(len(data), bool)
+        nonfinite, empty = _screen(data["origin"], data["direction"], data["length"],
+                                   data["power"], keep)
+        if nonfinite or empty:
+            data = data[keep]
+        return BeamBatch(data, nonfinite, empty)
 
     @staticmethod
     def concatenate(batches: list[BeamBatch]) -> BeamBatch:
@@ -72,6 +79,30 @@ class BeamBatch(_Records):
         return BeamBatch(np.concatenate([b.data for b in batches]),
                          sum(b.dropped_nonfinite for b in batches),
                          sum(b.dropped_empty for b in batches))
+
+
+@numba.njit(cache=True, nogil=True)
+def _screen(origin, direction, length, power, keep):
+    """One sweep of `BeamBatch.from_records`'s checks over the records' columns: `keep` per
+    beam, and (non-finite, empty) counts. Comparisons only, so NaN needs no guard: it fails
+    every one of them."""
+    nonfinite = 0
+    empty = 0
+    for i in range(len(length)):
+        finite = math.isfinite(length[i])
+        for c in range(3):
+            finite = (finite and math.isfinite(origin[i, c]) and math.isfinite(direction[i, c])
+                      and math.isfinite(power[i, c]))
+        if not finite:
+            nonfinite += 1
+            keep[i] = False
+            continue
+        p0, p1, p2 = power[i, 0], power[i, 1], power[i, 2]
+        keep[i] = (length[i] > 0 and p0 >= 0 and p1 >= 0 and p2 >= 0
+                   and (p0 > 0 or p1 > 0 or p2 > 0))
+        if not keep[i]:
+            empty += 1
+    return nonfinite, empty
 
 
 POINT_DTYPE = np.dtype([

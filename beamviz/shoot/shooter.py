@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
+from beamviz.beams import BEAM_DTYPE, BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.hetero.tracking import delta_track
 from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
@@ -115,16 +115,18 @@ class _StepOutputs:
             return tuple(np.empty((rows, 3)) if k == "v" else
                          np.empty(rows, float if k == "f" else np.int64) for k in kinds)
 
-        # (origin, direction, length, power, medium, bounce, path): BeamBatch.build's order,
-        # and likewise for PointBatch.build and SurfacePhotonBatch.build.
-        self.beam = columns(n, "vvfviii")
+        # Beams go straight into their records, the kernels writing through the field
+        # views (in BEAM_DTYPE's order); points and photons as columns in PointBatch.build's
+        # and SurfacePhotonBatch.build's order.
+        self.beam_records = np.empty(n, BEAM_DTYPE)
+        self.beam = tuple(self.beam_records[name] for name in BEAM_DTYPE.names)
         self.point = columns(n if store_points else 0, "vvvii")
         self.photon = columns(n if store_photons else 0, "vvvvii")
 
     def collect(self, ranges, counts, beams: list, points: list, photons: list) -> None:
         for (_, lo, _), (n_beams, n_points, n_photons) in zip(ranges, counts, strict=True):
             if n_beams:
-                beams.append(tuple(col[lo:lo + n_beams] for col in self.beam))
+                beams.append(self.beam_records[lo:lo + n_beams])
             if n_points:
                 points.append(PointBatch.build(*(col[lo:lo + n_points] for col in self.point)))
             if n_photons:
@@ -178,7 +180,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
     triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
     eps = prepared.ray_epsilon
-    beams: list[tuple[np.ndarray, ...]] = []
+    beams: list[np.ndarray] = []  # BEAM_DTYPE records
     points: list[PointBatch] = []
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
@@ -268,8 +270,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         if pool is not None:
             pool.shutdown()
 
-    batch = BeamBatch.build(*(np.concatenate(column) for column in zip(*beams, strict=True))) \
-        if beams else BeamBatch.empty()
+    batch = BeamBatch.from_records(np.concatenate(beams)) if beams else BeamBatch.empty()
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)

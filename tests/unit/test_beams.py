@@ -81,3 +81,13 @@ def test_concatenate_sums_the_counters():
     joined = BeamBatch.concatenate([BeamBatch.build(*a), BeamBatch.build(*b)])
     assert len(joined) == 17
     assert (joined.dropped_nonfinite, joined.dropped_empty) == (1, 2)
+
+
+def test_records_that_all_pass_are_not_copied():
+    clean = BeamBatch.build(*_columns(50)).data
+    assert BeamBatch.from_records(clean).data is clean
+    dirty = clean.copy()
+    dirty["length"][4] = 0.0
+    screened = BeamBatch.from_records(dirty)
+    assert not np.shares_memory(screened.data, dirty) and len(screened) == 49
+    assert screened.dropped_empty == 1 and dirty["length"][4] == 0.0  # input left as it was
