@@ -25,7 +25,16 @@ import numba
 import numpy as np
 
 from beamviz.numerics import ISOTROPIC_G
-from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM
+from beamviz.scene.prepare import (
+    DIELECTRIC,
+    DIFFUSE,
+    LIGHT_DIRECTIONAL,
+    LIGHT_POINT,
+    LIGHT_SPOT,
+    MIRROR,
+    NULL,
+    VACUUM,
+)
 from beamviz.shoot.media import EXP_LIMIT
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
@@ -112,6 +121,39 @@ def _mean_relative_exp(st, d, scale, lam):
             diff = 0.0
         total += scale[c] * math.exp(-min(max(diff, -EXP_LIMIT), EXP_LIMIT))
     return total / 3.0
+
+
+@_jit
+def emit(which, u, kind, position, direction, cos_max, aperture_radius, light_power, prob,
+         light_medium, origin, dirs, power, medium):
+    """Light path i starts at light `which[i]` (`lights.sample_emission`, whose random
+    numbers these are: u (N, 3)): a point light uniformly over the sphere, a spot light
+    uniformly in solid angle inside its cone, a directional light on its aperture disk;
+    power Φ / (p_light · N)."""
+    n = len(which)
+    for i in range(n):
+        w = which[i]
+        k = kind[w]
+        for c in range(3):
+            origin[i, c] = position[w, c]
+            power[i, c] = light_power[w, c] / (prob[w] * n)
+        medium[i] = light_medium[w]
+        if k == LIGHT_POINT:
+            _around(dirs, i, 0.0, 0.0, 1.0, 1.0 - 2.0 * u[i, 0], TWO_PI * u[i, 1])
+        elif k == LIGHT_SPOT:
+            cos = 1.0 - u[i, 0] * (1.0 - cos_max[w])
+            _around(dirs, i, direction[w, 0], direction[w, 1], direction[w, 2], cos,
+                    TWO_PI * u[i, 1])
+        elif k == LIGHT_DIRECTIONAL:
+            a0, a1, a2 = direction[w, 0], direction[w, 1], direction[w, 2]
+            t, s = _basis(a0, a1, a2)
+            radius = aperture_radius[w] * math.sqrt(u[i, 0])
+            phi = TWO_PI * u[i, 1]
+            x = radius * math.cos(phi)
+            y = radius * math.sin(phi)
+            for c in range(3):
+                origin[i, c] = origin[i, c] + (t[c] * x + s[c] * y)
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = a0, a1, a2
 
 
 @_jit

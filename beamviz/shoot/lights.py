@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.scene.prepare import LIGHT_DIRECTIONAL, LIGHT_POINT, LIGHT_SPOT, LightTable
-from beamviz.shoot.phase import around, orthonormal_basis
+from beamviz.scene.prepare import LightTable
+from beamviz.shoot import kernels
 
 
 @dataclass(frozen=True)
@@ -31,33 +31,21 @@ def light_probabilities(lights: LightTable) -> np.ndarray:
 
 
 def sample_emission(lights: LightTable, rng: np.random.Generator, n: int) -> Emission:
-    """Sample n light path starts (all three light kinds, vectorised)."""
+    """Sample n light path starts (all three light kinds; the per-path work is
+    `kernels.emit`)."""
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
         return Emission(z, z, z, np.zeros(0, np.int64))
     which = rng.choice(lights.count, size=n, p=prob)
     u = rng.random((n, 3))
-    kind = lights.kind[which]
-    origin = lights.position[which].copy()
-    direction = np.empty((n, 3))
-
-    point = kind == LIGHT_POINT
-    direction[point] = around(np.tile([0.0, 0.0, 1.0], (point.sum(), 1)),
-                              1.0 - 2.0 * u[point, 0], 2.0 * np.pi * u[point, 1])
-
-    spot = kind == LIGHT_SPOT
-    cos_max = lights.cos_max[which[spot]]
-    cos = 1.0 - u[spot, 0] * (1.0 - cos_max)  # uniform in solid angle inside the cone
-    direction[spot] = around(lights.direction[which[spot]], cos, 2.0 * np.pi * u[spot, 1])
-
-    sun = kind == LIGHT_DIRECTIONAL
-    axis = lights.direction[which[sun]]
-    t, s = orthonormal_basis(axis)
-    radius = lights.aperture_radius[which[sun]] * np.sqrt(u[sun, 0])
-    phi = 2.0 * np.pi * u[sun, 1]
-    origin[sun] += t * (radius * np.cos(phi))[:, None] + s * (radius * np.sin(phi))[:, None]
-    direction[sun] = axis
-
-    power = lights.power[which] / (prob[which][:, None] * n)
-    return Emission(origin, direction, power, lights.medium[which].astype(np.int64))
+    origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    medium = np.empty(n, np.int64)
+    kernels.emit(which, u, np.ascontiguousarray(lights.kind, np.int64),
+                 np.ascontiguousarray(lights.position, float),
+                 np.ascontiguousarray(lights.direction, float),
+                 np.ascontiguousarray(lights.cos_max, float),
+                 np.ascontiguousarray(lights.aperture_radius, float),
+                 np.ascontiguousarray(lights.power, float), prob,
+                 np.ascontiguousarray(lights.medium, np.int64), origin, direction, power, medium)
+    return Emission(origin, direction, power, medium)
