@@ -381,3 +381,24 @@ def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounc
         if live:
             live = power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0
         alive[i] = live
+
+
+@_jit
+def compact(alive, pos, dirs, power, medium, bounce, path, initial_max):
+    """Move the rows of the paths that go on (`alive`) to the front, in order, in place;
+    returns how many there are (the wavefront's new length)."""
+    j = 0
+    for i in range(len(alive)):
+        if not alive[i]:
+            continue
+        if j != i:
+            for c in range(3):
+                pos[j, c] = pos[i, c]
+                dirs[j, c] = dirs[i, c]
+                power[j, c] = power[i, c]
+            medium[j] = medium[i]
+            bounce[j] = bounce[i]
+            path[j] = path[i]
+            initial_max[j] = initial_max[i]
+        j += 1
+    return j

@@ -98,8 +98,12 @@ class _Paths:
         self.initial_max = power.max(axis=1)
 
     def keep(self, mask: np.ndarray) -> None:
+        """Keep the paths where `mask` is set, in order: compacted in place, so the arrays
+        become views of their first rows."""
+        n = kernels.compact(mask, self.pos, self.dir, self.power, self.medium, self.bounce,
+                            self.path, self.initial_max)
         for name in ("pos", "dir", "power", "medium", "bounce", "path", "initial_max"):
-            setattr(self, name, getattr(self, name)[mask])
+            setattr(self, name, getattr(self, name)[:n])
 
     def __len__(self) -> int:
         return len(self.pos)
