@@ -16,6 +16,16 @@ import numba
 import numpy as np
 
 
+def join_records(parts: list[np.ndarray], dtype: np.dtype) -> np.ndarray:
+    """np.concatenate of 1-D structured arrays of `dtype`, copied as bytes: numpy copies
+    records with array fields one field at a time, 4× slower than the bytes."""
+    if not parts:
+        return np.zeros(0, dtype)
+    if all(part.dtype == dtype and part.flags.c_contiguous for part in parts):
+        return np.concatenate([part.view(np.uint8) for part in parts]).view(dtype)
+    return np.concatenate(parts).astype(dtype, copy=False)
+
+
 class _Records:
     """A batch's structured array `data`: its length, and a field's column by name."""
 
@@ -76,7 +86,7 @@ class BeamBatch(_Records):
     def concatenate(batches: list[BeamBatch]) -> BeamBatch:
         if not batches:
             return BeamBatch.empty()
-        return BeamBatch(np.concatenate([b.data for b in batches]),
+        return BeamBatch(join_records([b.data for b in batches], BEAM_DTYPE),
                          sum(b.dropped_nonfinite for b in batches),
                          sum(b.dropped_empty for b in batches))
 
@@ -134,7 +144,7 @@ class PointBatch(_Records):
     def concatenate(batches: list[PointBatch]) -> PointBatch:
         if not batches:
             return PointBatch(np.zeros(0, POINT_DTYPE))
-        return PointBatch(np.concatenate([b.data for b in batches]))
+        return PointBatch(join_records([b.data for b in batches], POINT_DTYPE))
 
 
 SURFACE_PHOTON_DTYPE = np.dtype([
@@ -176,4 +186,5 @@ class SurfacePhotonBatch(_Records):
     def concatenate(batches: list[SurfacePhotonBatch]) -> SurfacePhotonBatch:
         if not batches:
             return SurfacePhotonBatch.empty()
-        return SurfacePhotonBatch(np.concatenate([b.data for b in batches]))
+        return SurfacePhotonBatch(join_records([b.data for b in batches],
+                                               SURFACE_PHOTON_DTYPE))

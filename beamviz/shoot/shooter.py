@@ -29,7 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beamviz.beams import BEAM_DTYPE, BeamBatch, PointBatch, SurfacePhotonBatch
+from beamviz.beams import (
+    BEAM_DTYPE,
+    BeamBatch,
+    PointBatch,
+    SurfacePhotonBatch,
+    join_records,
+)
 from beamviz.hetero.tracking import delta_track
 from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
@@ -274,7 +280,8 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         if pool is not None:
             pool.shutdown()
 
-    batch = BeamBatch.from_records(np.concatenate(beams)) if beams else BeamBatch.empty()
+    batch = BeamBatch.from_records(join_records(beams, BEAM_DTYPE)) if beams \
+        else BeamBatch.empty()
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from beamviz.beams import BEAM_DTYPE, BeamBatch
+from beamviz.beams import BEAM_DTYPE, BeamBatch, join_records
 
 
 def _columns(n: int, seed: int = 0):
@@ -91,3 +91,12 @@ def test_records_that_all_pass_are_not_copied():
     screened = BeamBatch.from_records(dirty)
     assert not np.shares_memory(screened.data, dirty) and len(screened) == 49
     assert screened.dropped_empty == 1 and dirty["length"][4] == 0.0  # input left as it was
+
+
+def test_join_records_is_concatenate():
+    a, b = BeamBatch.build(*_columns(7)).data, BeamBatch.build(*_columns(5, seed=4)).data
+    for parts in ([a, b], [a[1:4], b[::2]], [a]):
+        joined = join_records(parts, BEAM_DTYPE)
+        assert joined.dtype == BEAM_DTYPE
+        assert joined.tobytes() == np.concatenate(parts).tobytes()
+    assert len(join_records([], BEAM_DTYPE)) == 0
