@@ -29,13 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from beamviz.beams import (
-    BEAM_DTYPE,
-    BeamBatch,
-    PointBatch,
-    SurfacePhotonBatch,
-    join_records,
-)
+from beamviz.beams import BEAM_DTYPE, BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.hetero.tracking import delta_track
 from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
@@ -116,32 +110,60 @@ class _Paths:
 
 
 class _StepOutputs:
-    """One step's beams, points and surface photons: a path stores at most one of each per
-    step, so the range [lo, hi) writes its records from row lo on, and `collect` keeps each
-    range's rows in range order."""
+    """A step's points and surface photons: a path stores at most one of each per step, so
+    the range [lo, hi) writes its records from row lo on, and `collect` keeps each range's
+    rows in range order. Sized for the first step: the wavefront only shrinks."""
 
     def __init__(self, n: int, store_points: bool, store_photons: bool) -> None:
-        def columns(rows, kinds):  # "v": (rows, 3) float, "f": (rows,) float, "i": int
-            return tuple(np.empty((rows, 3)) if k == "v" else
-                         np.empty(rows, float if k == "f" else np.int64) for k in kinds)
+        def columns(rows, kinds):  # "v": (rows, 3) float, "i": (rows,) int
+            return tuple(np.empty((rows, 3)) if k == "v" else np.empty(rows, np.int64)
+                         for k in kinds)
 
-        # Beams go straight into their records, the kernels writing through the field
-        # views (in BEAM_DTYPE's order); points and photons as columns in PointBatch.build's
-        # and SurfacePhotonBatch.build's order.
-        self.beam_records = np.empty(n, BEAM_DTYPE)
-        self.beam = tuple(self.beam_records[name] for name in BEAM_DTYPE.names)
+        # In PointBatch.build's and SurfacePhotonBatch.build's order (they copy the rows).
         self.point = columns(n if store_points else 0, "vvvii")
         self.photon = columns(n if store_photons else 0, "vvvvii")
 
-    def collect(self, ranges, counts, beams: list, points: list, photons: list) -> None:
-        for (_, lo, _), (n_beams, n_points, n_photons) in zip(ranges, counts, strict=True):
-            if n_beams:
-                beams.append(self.beam_records[lo:lo + n_beams])
+    def collect(self, ranges, counts, points: list, photons: list) -> None:
+        for (_, lo, _), (_, n_points, n_photons) in zip(ranges, counts, strict=True):
             if n_points:
                 points.append(PointBatch.build(*(col[lo:lo + n_points] for col in self.point)))
             if n_photons:
                 photons.append(SurfacePhotonBatch.build(
                     *(col[lo:lo + n_photons] for col in self.photon)))
+
+
+class _BeamRecords:
+    """The pass's beams, written by the kernels straight into `BEAM_DTYPE` records (through
+    the fields' views). A step's range [lo, hi) writes from row `size + lo` on (a path stores
+    at most one beam per step); `close_gaps` then moves each range's beams down behind the
+    previous range's, in range order. Rows past `size` are never read: the untouched ones
+    cost no memory, so the first guess of the size can be generous."""
+
+    def __init__(self, rows: int) -> None:
+        self.records = np.empty(rows, BEAM_DTYPE)
+        self.size = 0
+
+    def step(self, n: int) -> tuple[np.ndarray, ...]:
+        """Room for n more beams: the columns the kernels write, from row `size` on."""
+        if self.size + n > len(self.records):
+            grown = np.empty(max(2 * len(self.records), self.size + n), BEAM_DTYPE)
+            grown[:self.size] = self.records[:self.size]
+            self.records = grown
+        rows = self.records[self.size:self.size + n]
+        return tuple(rows[name] for name in BEAM_DTYPE.names)
+
+    def close_gaps(self, ranges, counts) -> None:
+        raw = self.records.view(np.uint8)
+        width = BEAM_DTYPE.itemsize
+        base = self.size
+        for (_, lo, _), (n_beams, *_) in zip(ranges, counts, strict=True):
+            if n_beams and lo:  # numpy copies overlapping rows as if through a buffer
+                src, dst = (base + lo) * width, self.size * width
+                raw[dst:dst + n_beams * width] = raw[src:src + n_beams * width]
+            self.size += n_beams
+
+    def data(self) -> np.ndarray:
+        return self.records[:self.size]
 
 
 def _book(ledger: EnergyLedger, rows: np.ndarray) -> None:
@@ -190,7 +212,15 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
     triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
     eps = prepared.ray_epsilon
-    beams: list[np.ndarray] = []  # BEAM_DTYPE records
+    # A spotlight_fog path leaves 2.6 beams; more only costs a growth.
+    beams = _BeamRecords(4 * n_paths if store_beams else 0)
+    out = _StepOutputs(n_paths, store_points, store_surface_photons)
+    # Each step's work arrays, sized for the first (the wavefront only shrinks).
+    u_rows = np.empty((n_paths, 6))
+    t_rows, end_rows, d_rows = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
+    tri_rows, state_rows = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
+    leaked_rows, grid_rows, crossed_rows, to_front_rows, alive_rows = (
+        np.empty(n_paths, bool) for _ in range(5))
     points: list[PointBatch] = []
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
@@ -208,11 +238,9 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                 break
             ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
             pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
-            u = rng.random((n, 6))
-            t = np.empty(n)
-            tri = np.empty(n, np.int64)
-            end, d = np.empty(n), np.empty(n)
-            leaked, grid = np.empty(n, bool), np.empty(n, bool)
+            u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
+            t, tri, end, d = t_rows[:n], tri_rows[:n], end_rows[:n], d_rows[:n]
+            leaked, grid = leaked_rows[:n], grid_rows[:n]
 
             def cast(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
                      dirs=dirs, med=med):
@@ -227,19 +255,20 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                 # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
                 d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid], rng,
                                       tally)
-            out = _StepOutputs(n, store_points, store_surface_photons)
             ledger_rows = np.zeros((len(ranges), 10, 3))
-            state = np.empty(n, np.int64)
-            crossed, to_front, alive = (np.empty(n, bool) for _ in range(3))
+            state, alive = state_rows[:n], alive_rows[:n]
+            crossed, to_front = crossed_rows[:n], to_front_rows[:n]
+            beam_columns = beams.step(n if store_beams else 0)
 
             def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
-                     dirs=dirs, power=power, med=med, out=out, state=state, crossed=crossed,
-                     to_front=to_front, alive=alive, ledger_rows=ledger_rows):
+                     dirs=dirs, power=power, med=med, state=state, crossed=crossed,
+                     to_front=to_front, alive=alive, ledger_rows=ledger_rows,
+                     beam_columns=beam_columns):
                 c, lo, hi = r
                 counts = kernels.medium_step(
                     lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
                     end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
-                    store_points, state, ledger_rows, *out.beam, *out.point)
+                    store_points, state, ledger_rows, *beam_columns, *out.point)
                 n_photons = kernels.surface_step(
                     lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
                     triangle_surface, triangle_normal, kind, albedo, ior, eps,
@@ -250,7 +279,8 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                 return (*counts, n_photons)
 
             counts = run(move, ranges)
-            out.collect(ranges, counts, beams, points, photons)
+            beams.close_gaps(ranges, counts)
+            out.collect(ranges, counts, points, photons)
             rows = ledger_rows.sum(axis=0)
             _book(ledger, rows[:5] + rows[5:])
 
@@ -280,8 +310,7 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
         if pool is not None:
             pool.shutdown()
 
-    batch = BeamBatch.from_records(join_records(beams, BEAM_DTYPE)) if beams \
-        else BeamBatch.empty()
+    batch = BeamBatch.from_records(beams.data())
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
