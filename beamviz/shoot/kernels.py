@@ -349,6 +349,32 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
 
 
 @_jit
+def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
+                back_medium, box_of, has_box, box_min, box_max, medium):
+    """The medium past the surface each `crossed` path went through, as
+    `PreparedScene.medium_across`: the surface's side medium, or past a medium box's face
+    the medium whose box strictly holds the point (the last such, as there)."""
+    for i in range(lo, hi):
+        if not crossed[i]:
+            continue
+        surf = triangle_surface[tri[i]]
+        side = front_medium[surf] if to_front[i] else back_medium[surf]
+        if box_of[surf] != VACUUM:
+            inner = VACUUM
+            for m in range(len(has_box)):
+                if not has_box[m]:
+                    continue
+                inside = True
+                for k in range(3):
+                    inside = inside and box_min[m, k] < pos[i, k] < box_max[m, k]
+                if inside:
+                    inner = m
+            if inner != VACUUM:
+                side = inner
+        medium[i] = side
+
+
+@_jit
 def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounces,
                   roulette_after, ledger, alive):
     """Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play

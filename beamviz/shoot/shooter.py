@@ -212,6 +212,16 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
     triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
     eps = prepared.ray_epsilon
+    # What PreparedScene.medium_across reads, for kernels.cross_media.
+    front_medium = np.ascontiguousarray(stab.front_medium, np.int64)
+    back_medium = np.ascontiguousarray(stab.back_medium, np.int64)
+    box_of = np.ascontiguousarray(stab.box_of, np.int64)
+    boxes = [md.box for md in prepared.scene.media]
+    has_box = np.array([box is not None for box in boxes], bool)
+    box_min = np.array([box.min if box is not None else (0, 0, 0) for box in boxes],
+                       float).reshape(-1, 3)
+    box_max = np.array([box.max if box is not None else (0, 0, 0) for box in boxes],
+                       float).reshape(-1, 3)
     # A spotlight_fog path leaves 2.6 beams; more only costs a growth.
     beams = _BeamRecords(4 * n_paths if store_beams else 0)
     out = _StepOutputs(n_paths, store_points, store_surface_photons)
@@ -273,6 +283,10 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                     lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
                     triangle_surface, triangle_normal, kind, albedo, ior, eps,
                     store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
+                # Crossing a surface puts the path in the medium on its far side.
+                kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
+                                    front_medium, back_medium, box_of, has_box, box_min,
+                                    box_max, med)
                 kernels.roulette_step(lo, hi, c, power, paths.bounce, paths.initial_max, u,
                                       state, settings.max_bounces, ROULETTE_AFTER,
                                       ledger_rows, alive)
@@ -284,11 +298,6 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
             rows = ledger_rows.sum(axis=0)
             _book(ledger, rows[:5] + rows[5:])
 
-            # Crossing a surface puts the path in the medium on its far side.
-            across = np.flatnonzero(crossed)
-            if len(across):
-                med[across] = prepared.medium_across(triangle_surface[tri[across]],
-                                                     to_front[across], pos[across])
             # A medium always ends at a surface inside its bounds. A path that went past
             # them first (no hit at all, or the next hit outside) has left through a crack
             # in the geometry, and its medium id is stale: its segment in the medium ended

@@ -1,0 +1,50 @@
+"""The shooter's compiled kernels against the numpy code they mirror."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from beamviz.scene.load import load_scene, scene_from_dict
+from beamviz.scene.prepare import prepare
+from beamviz.shoot import kernels
+from tests.unit.test_medium_boundaries import SCENE
+
+
+def _cross_media(prepared, tri, to_front, pos):
+    stab = prepared.surfaces
+    boxes = [md.box for md in prepared.scene.media]
+    medium = np.full(len(tri), -7, np.int64)
+    crossed = np.ones(len(tri), bool)
+    crossed[::5] = False  # left alone
+    kernels.cross_media(
+        0, len(tri), crossed, to_front, tri, prepared.triangle_surface.astype(np.int64), pos,
+        stab.front_medium.astype(np.int64), stab.back_medium.astype(np.int64),
+        stab.box_of.astype(np.int64), np.array([b is not None for b in boxes]),
+        np.array([b.min if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3),
+        np.array([b.max if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3), medium)
+    return medium, crossed
+
+
+def test_cross_media_is_medium_across():
+    """Touching boxes (smoke on haze), a box of fog, and media filling closed shapes."""
+    scenes = (prepare(scene_from_dict(SCENE)), prepare(load_scene("scenes/spotlight_fog.toml")),
+              prepare(load_scene("scenes/underwater.toml")))
+    for k, prepared in enumerate(scenes):
+        rng = np.random.default_rng(5)
+        n = 4000
+        tri = rng.integers(0, len(prepared.triangle_surface), n)
+        to_front = rng.random(n) < 0.5
+        # Points all over the scene, and packed about its centre.
+        pos = prepared.engine.centre + np.where(rng.random((n, 1)) < 0.5,
+                                                rng.uniform(-3, 3, (n, 3)),
+                                                rng.uniform(-0.5, 0.5, (n, 3)))
+        medium, crossed = _cross_media(prepared, tri, to_front, pos)
+        expected = prepared.medium_across(prepared.triangle_surface[tri[crossed]],
+                                          to_front[crossed], pos[crossed])
+        assert np.array_equal(medium[crossed], expected)
+        assert np.all(medium[~crossed] == -7)
+        assert len(np.unique(expected)) > 1
+        surface = prepared.triangle_surface[tri[crossed]]
+        side = np.where(to_front[crossed], prepared.surfaces.front_medium[surface],
+                        prepared.surfaces.back_medium[surface])
+        assert k > 0 or np.any(expected != side)  # the box that holds the point decided
