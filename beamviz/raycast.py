@@ -8,10 +8,36 @@ caller gets float64 distances back.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from embreex import mesh_construction, rtcore_scene
 
 MISS = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _local_rays(origins, directions, centre, o32, d32):
+    """Rays in Embree's float32 frame: origins relative to `centre`, as
+    ``np.float32(origins - centre)``; directions (N or 1 rows) rounded to float32."""
+    for i in range(len(origins)):
+        for k in range(3):
+            o32[i, k] = origins[i, k] - centre[k]
+    for i in range(len(directions)):
+        for k in range(3):
+            d32[i, k] = directions[i, k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _unpack_hits(tfar, geom, prim, t, tri):
+    """Embree's answers as float64 distances (inf) and triangle indices (MISS) where
+    nothing was hit."""
+    for i in range(len(t)):
+        if geom[i] >= 0:
+            t[i] = tfar[i]
+            tri[i] = prim[i]
+        else:
+            t[i] = np.inf
+            tri[i] = MISS
 
 
 class RayEngine:
@@ -41,7 +67,7 @@ class RayEngine:
         Parameters
         ----------
         origins, directions : (N, 3) float64
-            Ray origins and unit directions.
+            Ray origins and unit directions (directions may be one row, for all rays).
         tmax : (N,) float64, optional
             Hits beyond this distance are ignored.
 
@@ -50,19 +76,19 @@ class RayEngine:
         t : (N,) float64, distance to the hit, ``inf`` where nothing was hit.
         triangle : (N,) int64, index of the hit triangle, `MISS` (-1) where nothing was hit.
         """
+        origins = np.asarray(origins, float)
+        directions = np.asarray(directions, float)
         n = len(origins)
-        t = np.full(n, np.inf)
-        tri = np.full(n, MISS, dtype=np.int64)
         if n == 0 or self._scene is None:
-            return t, tri
-        o = np.ascontiguousarray(origins - self.centre, np.float32)
-        d = np.ascontiguousarray(directions, np.float32)
+            return np.full(n, np.inf), np.full(n, MISS, dtype=np.int64)
+        o = np.empty((n, 3), np.float32)
+        d = np.empty((len(directions), 3), np.float32)  # one row: the same for every ray
+        _local_rays(origins, directions, self.centre, o, d)
         if tmax is None:
             result = self._scene.run(o, d, output=1)
         else:
             far = np.ascontiguousarray(np.minimum(tmax, 3e37), np.float32)
             result = self._scene.run(o, d, dists=far, output=1)
-        hit = result["geomID"] >= 0
-        t[hit] = result["tfar"][hit]
-        tri[hit] = result["primID"][hit]
+        t, tri = np.empty(n), np.empty(n, np.int64)
+        _unpack_hits(result["tfar"], result["geomID"], result["primID"], t, tri)
         return t, tri
