@@ -241,6 +241,18 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     def run(fn, ranges):  # the ranges in threads; results in range order
         return list(pool.map(fn, ranges)) if pool is not None else [fn(r) for r in ranges]
 
+    def start(fn, ranges):  # the ranges in threads, started; what it returns waits for them
+        if pool is None:
+            for r in ranges:
+                fn(r)
+            return lambda: None
+        futures = [pool.submit(fn, r) for r in ranges]
+        return lambda: [f.result() for f in futures]
+
+    # Without grid media no path is delta-tracked between a range's free flight and its
+    # move, so the flight runs in the same range as the move.
+    grid_media = bool(heterogeneous.any())
+
     try:
         for _ in range(MAX_STEPS):
             n = len(paths)
@@ -248,23 +260,31 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
                 break
             ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
             pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
-            u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
             t, tri, end, d = t_rows[:n], tri_rows[:n], end_rows[:n], d_rows[:n]
             leaked, grid = leaked_rows[:n], grid_rows[:n]
 
-            def cast(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
-                     dirs=dirs, med=med):
+            def cast(r, t=t, tri=tri, pos=pos, dirs=dirs):
                 _, lo, hi = r
                 t[lo:hi], tri[lo:hi] = prepared.engine.intersect(pos[lo:hi], dirs[lo:hi])
+
+            # The casts draw no random numbers: they run while this thread draws the step's.
+            casts = start(cast, ranges)
+            u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
+            casts()
+
+            def flight(r, t=t, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos, dirs=dirs,
+                       med=med):
+                _, lo, hi = r
                 kernels.flight(lo, hi, pos, dirs, med, t, u, sigma_t, grey, heterogeneous,
                                bound_min, bound_max, eps, end, d, leaked, grid)
 
-            run(cast, ranges)
-            if grid.any():
-                # In grid media the beam is short, ending at the delta-tracked collision,
-                # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
-                d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid], rng,
-                                      tally)
+            if grid_media:
+                run(flight, ranges)
+                if grid.any():
+                    # In grid media the beam is short, ending at the delta-tracked collision,
+                    # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
+                    d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid],
+                                          rng, tally)
             ledger_rows = np.zeros((len(ranges), 10, 3))
             state, alive = state_rows[:n], alive_rows[:n]
             crossed, to_front = crossed_rows[:n], to_front_rows[:n]
@@ -273,8 +293,10 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
             def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
                      dirs=dirs, power=power, med=med, state=state, crossed=crossed,
                      to_front=to_front, alive=alive, ledger_rows=ledger_rows,
-                     beam_columns=beam_columns):
+                     beam_columns=beam_columns, flight=flight):
                 c, lo, hi = r
+                if not grid_media:
+                    flight(r)
                 counts = kernels.medium_step(
                     lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
                     end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
