@@ -71,13 +71,24 @@ class BeamBatch(_Records):
         return BeamBatch.from_records(data)
 
     @staticmethod
-    def from_records(data: np.ndarray) -> BeamBatch:
+    def from_records(data: np.ndarray, *, run=None) -> BeamBatch:
         """The firewall over filled `BEAM_DTYPE` records (invariants: finite, length > 0,
         power ≥ 0 and not all zero): the records themselves when all pass, else a copy of
-        those that do. A non-finite beam counts as non-finite whatever else it breaks."""
+        those that do. A non-finite beam counts as non-finite whatever else it breaks.
+        `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the records and
+        returns the results (a thread pool's map, say)."""
         keep = np.empty(len(data), bool)
-        nonfinite, empty = _screen(data["origin"], data["direction"], data["length"],
-                                   data["power"], keep)
+        columns = (data["origin"], data["direction"], data["length"], data["power"])
+
+        def screen(r):
+            lo, hi = r
+            return _screen(*(col[lo:hi] for col in columns), keep[lo:hi])
+
+        ranges = [(lo, min(lo + _SCREEN_RANGE, len(data)))
+                  for lo in range(0, len(data), _SCREEN_RANGE)]
+        counts = [screen(r) for r in ranges] if run is None else run(screen, ranges)
+        nonfinite = sum(c[0] for c in counts)
+        empty = sum(c[1] for c in counts)
         if nonfinite or empty:
             data = data[keep]
         return BeamBatch(data, nonfinite, empty)
@@ -89,6 +100,9 @@ class BeamBatch(_Records):
         return BeamBatch(join_records([b.data for b in batches], BEAM_DTYPE),
                          sum(b.dropped_nonfinite for b in batches),
                          sum(b.dropped_empty for b in batches))
+
+
+_SCREEN_RANGE = 65536  # records per call of `_screen`
 
 
 @numba.njit(cache=True, nogil=True)

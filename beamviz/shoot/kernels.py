@@ -124,14 +124,14 @@ def _mean_relative_exp(st, d, scale, lam):
 
 
 @_jit
-def emit(which, u, kind, position, direction, cos_max, aperture_radius, light_power, prob,
-         light_medium, origin, dirs, power, medium):
-    """Light path i starts at light `which[i]` (`lights.sample_emission`, whose random
-    numbers these are: u (N, 3)): a point light uniformly over the sphere, a spot light
-    uniformly in solid angle inside its cone, a directional light on its aperture disk;
-    power Φ / (p_light · N)."""
+def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, light_power,
+         prob, light_medium, origin, dirs, power, medium):
+    """Light path i in [lo, hi) starts at light `which[i]` (`lights.sample_emission`, whose
+    random numbers these are: u (N, 3)): a point light uniformly over the sphere, a spot
+    light uniformly in solid angle inside its cone, a directional light on its aperture
+    disk; power Φ / (p_light · N)."""
     n = len(which)
-    for i in range(n):
+    for i in range(lo, hi):
         w = which[i]
         k = kind[w]
         for c in range(3):

@@ -13,6 +13,8 @@ import numpy as np
 from beamviz.scene.prepare import LightTable
 from beamviz.shoot import kernels
 
+RANGE = 16384  # paths per call of the kernel
+
 
 @dataclass(frozen=True)
 class Emission:
@@ -30,9 +32,11 @@ def light_probabilities(lights: LightTable) -> np.ndarray:
     return flux / total if total > 0 else np.zeros_like(flux)
 
 
-def sample_emission(lights: LightTable, rng: np.random.Generator, n: int) -> Emission:
+def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
+                    run=None) -> Emission:
     """Sample n light path starts (all three light kinds; the per-path work is
-    `kernels.emit`)."""
+    `kernels.emit`). `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the
+    paths (a thread pool's map, say); the starts do not depend on it."""
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
@@ -41,11 +45,21 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int) -> Emi
     u = rng.random((n, 3))
     origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     medium = np.empty(n, np.int64)
-    kernels.emit(which, u, np.ascontiguousarray(lights.kind, np.int64),
-                 np.ascontiguousarray(lights.position, float),
-                 np.ascontiguousarray(lights.direction, float),
-                 np.ascontiguousarray(lights.cos_max, float),
-                 np.ascontiguousarray(lights.aperture_radius, float),
-                 np.ascontiguousarray(lights.power, float), prob,
-                 np.ascontiguousarray(lights.medium, np.int64), origin, direction, power, medium)
+    table = (np.ascontiguousarray(lights.kind, np.int64),
+             np.ascontiguousarray(lights.position, float),
+             np.ascontiguousarray(lights.direction, float),
+             np.ascontiguousarray(lights.cos_max, float),
+             np.ascontiguousarray(lights.aperture_radius, float),
+             np.ascontiguousarray(lights.power, float), prob,
+             np.ascontiguousarray(lights.medium, np.int64))
+
+    def fill(r):
+        kernels.emit(r[0], r[1], which, u, *table, origin, direction, power, medium)
+
+    ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
+    if run is None:
+        for r in ranges:
+            fill(r)
+    else:
+        run(fill, ranges)
     return Emission(origin, direction, power, medium)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -191,7 +192,23 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
     rng = pass_rng(settings.seed, pass_index, STREAM_SHOOT)
-    emission = sample_emission(prepared.lights, rng, n_paths)
+    threads = shooter_threads() if threads is None else threads
+    with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+        return _shoot(prepared, pass_index, n_paths, rng, pool, store_points,
+                      store_surface_photons, store_beams)
+
+
+def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.random.Generator,
+           pool: ThreadPoolExecutor | None, store_points: bool, store_surface_photons: bool,
+           store_beams: bool) -> ShotPass:
+    """`shoot_pass` with its generator made and its threads started (`pool`: none for
+    one thread)."""
+    settings = prepared.settings
+
+    def run(fn, ranges):  # the ranges in threads; results in range order
+        return list(pool.map(fn, ranges)) if pool is not None else [fn(r) for r in ranges]
+
+    emission = sample_emission(prepared.lights, rng, n_paths, run=run)
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
     ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
@@ -235,11 +252,6 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
     leaked_paths = 0
-    threads = shooter_threads() if threads is None else threads
-    pool = ThreadPoolExecutor(threads) if threads > 1 else None
-
-    def run(fn, ranges):  # the ranges in threads; results in range order
-        return list(pool.map(fn, ranges)) if pool is not None else [fn(r) for r in ranges]
 
     def start(fn, ranges):  # the ranges in threads, started; what it returns waits for them
         if pool is None:
@@ -253,95 +265,91 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     # move, so the flight runs in the same range as the move.
     grid_media = bool(heterogeneous.any())
 
-    try:
-        for _ in range(MAX_STEPS):
-            n = len(paths)
-            if n == 0:
-                break
-            ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
-            pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
-            t, tri, end, d = t_rows[:n], tri_rows[:n], end_rows[:n], d_rows[:n]
-            leaked, grid = leaked_rows[:n], grid_rows[:n]
+    for _ in range(MAX_STEPS):
+        n = len(paths)
+        if n == 0:
+            break
+        ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
+        pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
+        t, tri, end, d = t_rows[:n], tri_rows[:n], end_rows[:n], d_rows[:n]
+        leaked, grid = leaked_rows[:n], grid_rows[:n]
 
-            def cast(r, t=t, tri=tri, pos=pos, dirs=dirs):
-                _, lo, hi = r
-                t[lo:hi], tri[lo:hi] = prepared.engine.intersect(pos[lo:hi], dirs[lo:hi])
+        def cast(r, t=t, tri=tri, pos=pos, dirs=dirs):
+            _, lo, hi = r
+            t[lo:hi], tri[lo:hi] = prepared.engine.intersect(pos[lo:hi], dirs[lo:hi])
 
-            # The casts draw no random numbers: they run while this thread draws the step's.
-            casts = start(cast, ranges)
-            u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
-            casts()
+        # The casts draw no random numbers: they run while this thread draws the step's.
+        casts = start(cast, ranges)
+        u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
+        casts()
 
-            def flight(r, t=t, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos, dirs=dirs,
-                       med=med):
-                _, lo, hi = r
-                kernels.flight(lo, hi, pos, dirs, med, t, u, sigma_t, grey, heterogeneous,
-                               bound_min, bound_max, eps, end, d, leaked, grid)
+        def flight(r, t=t, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos, dirs=dirs,
+                   med=med):
+            _, lo, hi = r
+            kernels.flight(lo, hi, pos, dirs, med, t, u, sigma_t, grey, heterogeneous,
+                           bound_min, bound_max, eps, end, d, leaked, grid)
 
-            if grid_media:
-                run(flight, ranges)
-                if grid.any():
-                    # In grid media the beam is short, ending at the delta-tracked collision,
-                    # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
-                    d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid],
-                                          rng, tally)
-            ledger_rows = np.zeros((len(ranges), 10, 3))
-            state, alive = state_rows[:n], alive_rows[:n]
-            crossed, to_front = crossed_rows[:n], to_front_rows[:n]
-            beam_columns = beams.step(n if store_beams else 0)
+        if grid_media:
+            run(flight, ranges)
+            if grid.any():
+                # In grid media the beam is short, ending at the delta-tracked collision,
+                # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
+                d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid],
+                                      rng, tally)
+        ledger_rows = np.zeros((len(ranges), 10, 3))
+        state, alive = state_rows[:n], alive_rows[:n]
+        crossed, to_front = crossed_rows[:n], to_front_rows[:n]
+        beam_columns = beams.step(n if store_beams else 0)
 
-            def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
-                     dirs=dirs, power=power, med=med, state=state, crossed=crossed,
-                     to_front=to_front, alive=alive, ledger_rows=ledger_rows,
-                     beam_columns=beam_columns, flight=flight):
-                c, lo, hi = r
-                if not grid_media:
-                    flight(r)
-                counts = kernels.medium_step(
-                    lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
-                    end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
-                    store_points, state, ledger_rows, *beam_columns, *out.point)
-                n_photons = kernels.surface_step(
-                    lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
-                    triangle_surface, triangle_normal, kind, albedo, ior, eps,
-                    store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
-                # Crossing a surface puts the path in the medium on its far side.
-                kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
-                                    front_medium, back_medium, box_of, has_box, box_min,
-                                    box_max, med)
-                kernels.roulette_step(lo, hi, c, power, paths.bounce, paths.initial_max, u,
-                                      state, settings.max_bounces, ROULETTE_AFTER,
-                                      ledger_rows, alive)
-                return (*counts, n_photons)
+        def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
+                 dirs=dirs, power=power, med=med, state=state, crossed=crossed,
+                 to_front=to_front, alive=alive, ledger_rows=ledger_rows,
+                 beam_columns=beam_columns, flight=flight):
+            c, lo, hi = r
+            if not grid_media:
+                flight(r)
+            counts = kernels.medium_step(
+                lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
+                end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
+                store_points, state, ledger_rows, *beam_columns, *out.point)
+            n_photons = kernels.surface_step(
+                lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
+                triangle_surface, triangle_normal, kind, albedo, ior, eps,
+                store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
+            # Crossing a surface puts the path in the medium on its far side.
+            kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
+                                front_medium, back_medium, box_of, has_box, box_min,
+                                box_max, med)
+            kernels.roulette_step(lo, hi, c, power, paths.bounce, paths.initial_max, u,
+                                  state, settings.max_bounces, ROULETTE_AFTER,
+                                  ledger_rows, alive)
+            return (*counts, n_photons)
 
-            counts = run(move, ranges)
-            beams.close_gaps(ranges, counts)
-            out.collect(ranges, counts, points, photons)
-            rows = ledger_rows.sum(axis=0)
-            _book(ledger, rows[:5] + rows[5:])
+        counts = run(move, ranges)
+        beams.close_gaps(ranges, counts)
+        out.collect(ranges, counts, points, photons)
+        rows = ledger_rows.sum(axis=0)
+        _book(ledger, rows[:5] + rows[5:])
 
-            # A medium always ends at a surface inside its bounds. A path that went past
-            # them first (no hit at all, or the next hit outside) has left through a crack
-            # in the geometry, and its medium id is stale: its segment in the medium ended
-            # at the bounds, and past them it goes on in whatever medium is there (never
-            # the old one).
-            cracked = np.flatnonzero(state == kernels.CRACKED)
-            if len(cracked):
-                leaked_paths += len(cracked)
-                past = pos[cracked] + dirs[cracked] * (end[cracked, None] + eps)
-                found = prepared.medium_at(past)
-                pos[cracked] = past
-                med[cracked] = np.where(found == med[cracked], VACUUM, found)
-            paths.keep(alive)
-        else:
-            ledger.truncated += paths.power.sum(axis=0)
-            log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
-                        pass_index, len(paths), MAX_STEPS)
-    finally:
-        if pool is not None:
-            pool.shutdown()
+        # A medium always ends at a surface inside its bounds. A path that went past
+        # them first (no hit at all, or the next hit outside) has left through a crack
+        # in the geometry, and its medium id is stale: its segment in the medium ended
+        # at the bounds, and past them it goes on in whatever medium is there (never
+        # the old one).
+        cracked = np.flatnonzero(state == kernels.CRACKED)
+        if len(cracked):
+            leaked_paths += len(cracked)
+            past = pos[cracked] + dirs[cracked] * (end[cracked, None] + eps)
+            found = prepared.medium_at(past)
+            pos[cracked] = past
+            med[cracked] = np.where(found == med[cracked], VACUUM, found)
+        paths.keep(alive)
+    else:
+        ledger.truncated += paths.power.sum(axis=0)
+        log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
+                    pass_index, len(paths), MAX_STEPS)
 
-    batch = BeamBatch.from_records(beams.data())
+    batch = BeamBatch.from_records(beams.data(), run=run)
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
