@@ -1,4 +1,5 @@
-"""Compiled (numba) per-path kernels of one wavefront step of the shooter.
+"""Compiled (numba) per-path kernels of the shooter: emission, one wavefront step, and the
+wavefront's compaction.
 
 The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather and a
 scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); these kernels do the
@@ -10,7 +11,9 @@ one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s b
 `shoot/surfaces.py` (diffuse, mirror, Fresnel dielectric), which stay the documented
 reference and are unit-tested on their own (on the bundled scenes the kernels give the
 same events as the numpy step did, with values within a few ulps: libm against numpy's
-own exp and log).
+own exp and log). `cross_media` mirrors `PreparedScene.medium_across` (tested against it);
+`emit` does the per-path arithmetic of the numpy emission it replaced, in the same order
+(the same starts, bit for bit, on the bundled scenes).
 
 Everything a range writes is indexed by path (or by the range's own slice of an output),
 and the energy ledger is summed per fixed-size chunk, so the result never depends on how
