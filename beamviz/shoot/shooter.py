@@ -96,7 +96,9 @@ class _Paths:
         self.medium = medium
         self.bounce = np.zeros(n, np.int64)
         self.path = np.arange(n)
-        self.initial_max = power.max(axis=1)
+        # power.max(axis=1), the same maximum ufunc in the same order; numpy reduces a
+        # 3-long axis 7× slower than it takes the maximum of three columns.
+        self.initial_max = np.maximum(np.maximum(power[:, 0], power[:, 1]), power[:, 2])
 
     def keep(self, mask: np.ndarray) -> None:
         """Keep the paths where `mask` is set, in order: compacted in place, so the arrays
