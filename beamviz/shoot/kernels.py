@@ -1,4 +1,5 @@
-"""Compiled (numba) per-path kernels of one wavefront step of the shooter.
+"""Compiled (numba) per-path kernels of the shooter: emission, one wavefront step, and the
+wavefront's compaction.
 
 The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather and a
 scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); these kernels do the
@@ -10,7 +11,9 @@ one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s b
 `shoot/surfaces.py` (diffuse, mirror, Fresnel dielectric), which stay the documented
 reference and are unit-tested on their own (on the bundled scenes the kernels give the
 same events as the numpy step did, with values within a few ulps: libm against numpy's
-own exp and log).
+own exp and log). `cross_media` mirrors `PreparedScene.medium_across` (tested against it);
+`emit` does the per-path arithmetic of the numpy emission it replaced, in the same order
+(the same starts, bit for bit, on the bundled scenes).
 
 Everything a range writes is indexed by path (or by the range's own slice of an output),
 and the energy ledger is summed per fixed-size chunk, so the result never depends on how
@@ -25,7 +28,16 @@ import numba
 import numpy as np
 
 from beamviz.numerics import ISOTROPIC_G
-from beamviz.scene.prepare import DIELECTRIC, DIFFUSE, MIRROR, NULL, VACUUM
+from beamviz.scene.prepare import (
+    DIELECTRIC,
+    DIFFUSE,
+    LIGHT_DIRECTIONAL,
+    LIGHT_POINT,
+    LIGHT_SPOT,
+    MIRROR,
+    NULL,
+    VACUUM,
+)
 from beamviz.shoot.media import EXP_LIMIT
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
@@ -112,6 +124,39 @@ def _mean_relative_exp(st, d, scale, lam):
             diff = 0.0
         total += scale[c] * math.exp(-min(max(diff, -EXP_LIMIT), EXP_LIMIT))
     return total / 3.0
+
+
+@_jit
+def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, light_power,
+         prob, light_medium, origin, dirs, power, medium):
+    """Light path i in [lo, hi) starts at light `which[i]` (`lights.sample_emission`, whose
+    random numbers these are: u (N, 3)): a point light uniformly over the sphere, a spot
+    light uniformly in solid angle inside its cone, a directional light on its aperture
+    disk; power Φ / (p_light · N)."""
+    n = len(which)
+    for i in range(lo, hi):
+        w = which[i]
+        k = kind[w]
+        for c in range(3):
+            origin[i, c] = position[w, c]
+            power[i, c] = light_power[w, c] / (prob[w] * n)
+        medium[i] = light_medium[w]
+        if k == LIGHT_POINT:
+            _around(dirs, i, 0.0, 0.0, 1.0, 1.0 - 2.0 * u[i, 0], TWO_PI * u[i, 1])
+        elif k == LIGHT_SPOT:
+            cos = 1.0 - u[i, 0] * (1.0 - cos_max[w])
+            _around(dirs, i, direction[w, 0], direction[w, 1], direction[w, 2], cos,
+                    TWO_PI * u[i, 1])
+        elif k == LIGHT_DIRECTIONAL:
+            a0, a1, a2 = direction[w, 0], direction[w, 1], direction[w, 2]
+            t, s = _basis(a0, a1, a2)
+            radius = aperture_radius[w] * math.sqrt(u[i, 0])
+            phi = TWO_PI * u[i, 1]
+            x = radius * math.cos(phi)
+            y = radius * math.sin(phi)
+            for c in range(3):
+                origin[i, c] = origin[i, c] + (t[c] * x + s[c] * y)
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = a0, a1, a2
 
 
 @_jit
@@ -307,6 +352,32 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
 
 
 @_jit
+def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
+                back_medium, box_of, has_box, box_min, box_max, medium):
+    """The medium past the surface each `crossed` path went through, as
+    `PreparedScene.medium_across`: the surface's side medium, or past a medium box's face
+    the medium whose box strictly holds the point (the last such, as there)."""
+    for i in range(lo, hi):
+        if not crossed[i]:
+            continue
+        surf = triangle_surface[tri[i]]
+        side = front_medium[surf] if to_front[i] else back_medium[surf]
+        if box_of[surf] != VACUUM:
+            inner = VACUUM
+            for m in range(len(has_box)):
+                if not has_box[m]:
+                    continue
+                inside = True
+                for k in range(3):
+                    inside = inside and box_min[m, k] < pos[i, k] < box_max[m, k]
+                if inside:
+                    inner = m
+            if inner != VACUUM:
+                side = inner
+        medium[i] = side
+
+
+@_jit
 def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounces,
                   roulette_after, ledger, alive):
     """Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play
@@ -339,3 +410,24 @@ def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounc
         if live:
             live = power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0
         alive[i] = live
+
+
+@_jit
+def compact(alive, pos, dirs, power, medium, bounce, path, initial_max):
+    """Move the rows of the paths that go on (`alive`) to the front, in order, in place;
+    returns how many there are (the wavefront's new length)."""
+    j = 0
+    for i in range(len(alive)):
+        if not alive[i]:
+            continue
+        if j != i:
+            for c in range(3):
+                pos[j, c] = pos[i, c]
+                dirs[j, c] = dirs[i, c]
+                power[j, c] = power[i, c]
+            medium[j] = medium[i]
+            bounce[j] = bounce[i]
+            path[j] = path[i]
+            initial_max[j] = initial_max[i]
+        j += 1
+    return j
