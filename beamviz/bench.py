@@ -193,9 +193,17 @@ def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str
 
 
 def peak_rss_mb() -> float:
-    """Peak resident set size of this process so far, MB (getrusage's ru_maxrss: KiB on
-    Linux, bytes on macOS). GL driver memory (llvmpipe's textures, JIT code) is native, so
-    tracemalloc would not see it; this does."""
+    """Peak resident set size of this process so far, MB. GL driver memory (llvmpipe's
+    textures, JIT code) is native, so tracemalloc would not see it. On Linux the kernel's
+    VmHWM of this process image; getrusage's ru_maxrss elsewhere (on Linux it would also
+    count the parent's memory at the fork of a child started by a large process)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 2**10
+    except OSError:
+        pass
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
 

@@ -49,13 +49,17 @@ def scene_summary(path: Path) -> str:
 
 def find_scene(name: str) -> Path:
     """`name` as a scene file: a path when one exists there (it wins), else the bundled scene
-    of that name (with or without .toml). Raises FileNotFoundError naming both."""
+    of that name (with or without .toml). A bare name that is neither raises
+    FileNotFoundError naming the bundled scenes; any other path is returned as it is, for
+    the loader to report."""
     path = Path(name)
-    if path.exists():
+    if path.exists() or path.parent != Path("."):
         return path
     scenes = bundled_scenes()
-    stem = path.stem if path.suffix == ".toml" and path.parent == Path(".") else name
+    stem = path.stem if path.suffix == ".toml" else name
     if stem in scenes:
         return scenes[stem]
+    if path.suffix:
+        return path
     raise FileNotFoundError(f"{name}: no such scene file, and no bundled scene of that name "
                             f"(bundled: {', '.join(scenes)}; `beamviz scenes` lists them)")
