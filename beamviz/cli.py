@@ -351,17 +351,13 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
                    save_checkpoint, live) -> int:
     """Write the outputs and print the summary of a render that has stopped."""
     from beamviz.output.exr import write_exr
+    from beamviz.output.metadata import image_metadata
     from beamviz.output.png import write_png
 
     interrupted = stop.signal is not None
     done = renderer.average.passes
-    meta = {
-        "scene": scene.source, "seed": scene.render.seed, "passes": done,
-        "beams_per_pass": scene.render.beams_per_pass, "radius": scene.render.radius,
-        "alpha": scene.render.alpha, "backend": renderer.backend.name,
-        "estimator": args.estimator,
-        "complete": "no" if interrupted else "yes",
-    }
+    meta = image_metadata(renderer.prepared, passes=done, backend=renderer.backend.name,
+                          estimator=args.estimator, complete=not interrupted)
     if done:
         save_checkpoint()
         write_exr(args.output, renderer.image, meta)

@@ -9,6 +9,10 @@ import OpenEXR
 
 from beamviz.output.atomic import write_atomically
 
+# The pixels are linear RGB (docs/scene-format.md) with the sRGB / Rec. 709 primaries and a
+# D65 white: red, green, blue and white as CIE xy, in the standard attribute that says so.
+REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
+
 
 def write_exr(path: str | os.PathLike, image: np.ndarray,
               metadata: dict[str, str | int | float] | None = None) -> None:
@@ -17,7 +21,8 @@ def write_exr(path: str | os.PathLike, image: np.ndarray,
     metadata : extra header attributes (e.g. scene, seed, passes), stored as strings.
     """
     pixels = np.ascontiguousarray(image, dtype=np.float32)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "chromaticities": REC709_CHROMATICITIES}
     for key, value in (metadata or {}).items():
         header[f"beamviz:{key}"] = str(value)
     channels = {"RGB": pixels}

@@ -31,6 +31,7 @@ from beamviz.errors import BeamvizInputError
 from beamviz.gpu.context import GpuUnavailable
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.output.exr import write_exr
+from beamviz.output.metadata import image_metadata
 from beamviz.output.png import write_png
 from beamviz.render import Renderer, shoot_for_pass
 from beamviz.render_gpu import GpuBackend
@@ -320,11 +321,8 @@ class ViewerApp:
         base = _next_free_stem(self.save_dir, Path(c.base.source).stem)
         # The view is described from the scene the passes were computed in.
         view = {**c.snapshot(), **view_of(r.prepared.scene), "passes": r.average.passes}
-        settings = r.prepared.settings
-        meta = {"scene": c.base.source, "seed": settings.seed, "passes": r.average.passes,
-                "beams_per_pass": settings.beams_per_pass, "radius": settings.radius,
-                "alpha": settings.alpha, "backend": r.backend.name, "viewer": "yes",
-                "camera": json.dumps(view["camera"])}
+        meta = {**image_metadata(r.prepared, passes=r.average.passes, backend=r.backend.name,
+                                 estimator=r.backend.estimator), "viewer": "yes"}
         exr, png, sidecar = (base.with_suffix(s) for s in (".exr", ".png", ".json"))
         write_exr(exr, mean, meta)
         # The PNG is what the window shows: the display pass's curve is the PNG tonemap of

@@ -1,0 +1,44 @@
+"""What an output image says about how it was made, built in one place for every writer (the
+render command and the viewer's save): the scene file and its SHA-256, the beamviz version,
+every render setting that decides the image, the camera and film, the backend and
+estimator, the passes held and whether the render finished."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import fields
+from pathlib import Path
+
+from beamviz import __version__
+from beamviz.scene.prepare import PreparedScene
+
+
+def scene_sha256(source: str) -> str:
+    """SHA-256 of the scene file's bytes, or "none" for a scene that came from no file."""
+    path = Path(source)
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "none"
+
+
+def image_metadata(prepared: PreparedScene, *, passes: int, backend: str, estimator: str,
+                   complete: bool = True) -> dict[str, str | int | float]:
+    """The header attributes of an image of `prepared` holding `passes` passes."""
+    scene, settings = prepared.scene, prepared.settings
+    camera = scene.camera
+    meta: dict[str, str | int | float] = {
+        "scene": scene.source, "scene_sha256": scene_sha256(scene.source),
+        "version": __version__, "passes": passes, "backend": backend, "estimator": estimator,
+        "complete": "yes" if complete else "no",
+        "film": f"{scene.film.width}x{scene.film.height}",
+        "camera": json.dumps({"position": list(camera.position),
+                              "look_at": list(camera.look_at), "up": list(camera.up),
+                              "fov": camera.fov, "lens_radius": camera.lens_radius,
+                              "focus_distance": camera.focus_distance}),
+        # The surface photons' pass-1 radius as used (the authored one, or the derived one).
+        "surface_radius": prepared.surface_radius,
+    }
+    for field in fields(settings):
+        if field.name not in ("passes", "surface_radius"):
+            value = getattr(settings, field.name)
+            meta[field.name] = ("yes" if value else "no") if isinstance(value, bool) else value
+    return meta
