@@ -291,7 +291,7 @@ def _display_problem() -> str | None:
         return (
             "cannot open a window: $DISPLAY is unset (no X server); start a virtual one with "
             "`Xvfb :99 -screen 0 1280x720x24 &` and `export DISPLAY=:99` (or run under "
-            "`xvfb-run -a`), render headless instead, or use --backend cpu"
+            "`xvfb-run -a`), or render headless with `beamviz render`, which needs no display"
         )
     return None
 

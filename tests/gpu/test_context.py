@@ -89,6 +89,8 @@ def test_window_without_display_says_so(monkeypatch: pytest.MonkeyPatch) -> None
     message = str(info.value)
     assert "$DISPLAY is unset" in message
     assert "Xvfb" in message
+    assert "--backend" not in message  # the viewer, which needs the window, has no such flag
+    assert "beamviz render" in message
     assert "\n" not in message
 
 
