@@ -22,6 +22,7 @@ r² radius rule; homogeneous media only, like the CPU estimator it mirrors.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict
 
@@ -110,6 +111,7 @@ class GpuBackend:
         self.stage_seconds: dict[str, float] = defaultdict(float)
         self.surface_photon_pass: SurfacePhotonPass | None = None  # made on first use
         self._ahead: dict[tuple, tuple] = {}  # (id(batch), eye) -> (batch, records)
+        self._ahead_lock = threading.Lock()
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -171,7 +173,7 @@ class GpuBackend:
         self.ctx.finish()
         t3 = clock()
         medium = self.target.read()[..., :3].astype(np.float64)
-        if frame is None or gpu_surfaces:
+        if gpu_surfaces:
             surface = self.surface_pass.read_radiance()[..., :3].astype(np.float64)
         else:
             surface = frame.surface.reshape(cam.height, cam.width, 3)
@@ -199,13 +201,16 @@ class GpuBackend:
         for batch in batches:
             if batch is not None and len(batch):
                 key = (id(batch), tuple(camera.position))
-                self._ahead[key] = (batch, _pack(batch, camera.position, self.prepared.media))
-        while len(self._ahead) > AHEAD_KEPT:  # records made for passes that never ran
-            self._ahead.pop(next(iter(self._ahead)))
+                records = _pack(batch, camera.position, self.prepared.media)
+                with self._ahead_lock:  # the render thread takes records meanwhile
+                    self._ahead[key] = (batch, records)
+                    while len(self._ahead) > AHEAD_KEPT:  # made for passes that never ran
+                        self._ahead.pop(next(iter(self._ahead)))
 
     def _packed(self, batch, camera: PinholeCamera) -> np.ndarray:
         """`batch`'s instance records for `camera`: made ahead by `pack_ahead`, else now."""
-        made = self._ahead.pop((id(batch), tuple(camera.position)), None)
+        with self._ahead_lock:
+            made = self._ahead.pop((id(batch), tuple(camera.position)), None)
         if made is not None and made[0] is batch:
             return made[1]
         return _pack(batch, camera.position, self.prepared.media)

@@ -105,7 +105,8 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
         if near.any():
             ray, beam = np.nonzero(near)
             _near_parallel(out, eye, wc[ray], ray + start, beam, cos[ray, beam], sin2[ray, beam],
-                           beams, foot, walk, media, parallel_radius or radius, grid_depth)
+                           beams, b_dot, foot, flux, walk, media, parallel_radius or radius,
+                           grid_depth)
         ray, beam = np.nonzero((c * c < r2 * sin2) & ~near)
         if len(ray) == 0:
             continue
@@ -153,13 +154,16 @@ def _optical_depth(walk: Walk, media: MediaTable, grid_depth: DepthTable | None,
 
 def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
                    beam: np.ndarray, cos: np.ndarray, sin2: np.ndarray, beams: BeamBatch,
-                   foot: np.ndarray, walk: Walk, media: MediaTable, radius: float,
-                   grid_depth: DepthTable | None) -> None:
-    """Add the Beam×Beam 2D estimate (module docstring) of near-parallel pairs to `out`."""
-    b_dot = np.einsum("pc,pc->p", beams["origin"][beam] - eye, beams["direction"][beam])
+                   b_dot: np.ndarray, foot: np.ndarray, flux: np.ndarray, walk: Walk,
+                   media: MediaTable, radius: float, grid_depth: DepthTable | None) -> None:
+    """Add the Beam×Beam 2D estimate (module docstring) of near-parallel pairs to `out`;
+    b_dot, foot and flux are per beam (w0·ω_b, P and Φ_b σs, as `medium_radiance` makes
+    them), the rest per pair."""
+    b_dot = b_dot[beam]
     p = foot[beam]
     pc = np.einsum("pc,pc->p", p, wc)
-    dist2 = np.einsum("pc,pc->p", np.cross(p, wc), np.cross(p, wc))
+    offset = np.cross(p, wc)
+    dist2 = np.einsum("pc,pc->p", offset, offset)
     z0, z1 = _chord(sin2, -cos * pc, dist2 - radius * radius)
     length = beams["length"][beam]
     z0, z1 = np.maximum(z0, b_dot), np.minimum(z1, b_dot + length)
@@ -196,7 +200,7 @@ def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.nda
                                      eye + p[k] + z[:, None] * beams["direction"][beam[k]])
         chord[k] = 0.5 * span[k] * (CHORD_WEIGHTS * density) @ exp_neg(tau)
     with np.errstate(under="ignore"):
-        contrib = weight[:, None] * beams["power"][beam] * media.sigma_s[medium] * chord
+        contrib = weight[:, None] * flux[beam] * chord
     _accumulate(out, ray, contrib)
 
 
