@@ -19,6 +19,7 @@ from __future__ import annotations
 import resource
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -26,6 +27,7 @@ import numpy as np
 from beamviz.beams import BeamBatch
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
+from beamviz.progress import progress_bar
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend, trace_camera
 from beamviz.render_gpu import GpuBackend
@@ -78,7 +80,8 @@ def shooter_rate(prepared: PreparedScene, paths: int) -> tuple[float, float]:
     return beams / seconds, paths / seconds
 
 
-def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) -> list[GpuRow]:
+def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
+             on_row: Callable[[], None] | None = None) -> list[GpuRow]:
     backend = GpuBackend(prepared)
     plain = BeamSplatPass(backend.ctx, backend.shaders, kernel=prepared.settings.kernel,
                           plain_fill=True)
@@ -109,6 +112,8 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3) 
                 timings.append(_best_of(repeats, draw) * 1e3 if splat is not fill else 0.0)
             rows.append(GpuRow(paths, len(beams), timings[0], timings[1],
                                shaded_fragments=counts[2], contributing_fragments=counts[0]))
+            if on_row is not None:
+                on_row()
     finally:
         fill.release()
         plain.release()
@@ -208,19 +213,24 @@ def peak_rss_mb() -> float:
     return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
 
 
-def _peak_line(scene: Scene, size: int) -> str:
-    return (f"Peak RSS of the run ({scene.source} at {size}×{size}): "
-            f"{peak_rss_mb():.0f} MB.")
+def _film(scene: Scene) -> str:
+    return f"{scene.film.width}×{scene.film.height}"
 
 
-def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
-    """Run every measurement and return a Markdown report."""
-    scene = replace(scene, film=replace(scene.film, width=size, height=size))
+def _peak_line(scene: Scene) -> str:
+    return f"Peak RSS of the run ({scene.source} at {_film(scene)}): {peak_rss_mb():.0f} MB."
+
+
+def run_bench(scene: Scene, *, path_counts: list[int], quiet: bool = True) -> str:
+    """Run every measurement at the scene's film size and return a Markdown report."""
     prepared = prepare(scene)
+    bar = progress_bar(4 + len(path_counts), desc="bench", unit="step", quiet=quiet)
     rays = raycast_rate(prepared)
+    bar.update(1)
     beams_s, paths_s = shooter_rate(prepared, max(path_counts))
+    bar.update(1)
     lines = [
-        f"Scene `{scene.source}` at {size}×{size}.",
+        f"Scene `{scene.source}` at {_film(scene)}.",
         "",
         "| CPU stage | rate |",
         "|---|---|",
@@ -232,7 +242,7 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
         "beam ÷ plain | M fragments shaded | contributing fraction |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    rows = gpu_rows(prepared, path_counts)
+    rows = gpu_rows(prepared, path_counts, on_row=lambda: bar.update(1))
     for row in rows:
         lines.append(f"| {row.paths} | {row.beams} | {row.ms_per_pass:.1f} | "
                      f"{row.beams_per_second / 1e6:.3f} | {row.plain_ms_per_pass:.1f} | "
@@ -241,14 +251,19 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
     # The critical path in one table, under stable labels.
     paths = min(10_000, max(path_counts))
     widest = max(rows, key=lambda row: row.paths)
+    pipeline = pipeline_rows(prepared, paths)
+    bar.update(1)
+    camera_move = camera_move_rows(prepared, paths)
+    bar.update(1)
+    bar.close()
     summary = [
-        *pipeline_rows(prepared, paths),
+        *pipeline,
         ("shooter beams/s ÷ raw ray-cast rate", f"{beams_s / rays:.3f}"),
         (f"beam ÷ plain ({widest.paths} light paths)",
          f"{widest.ms_per_pass / widest.plain_ms_per_pass:.2f}"),
         (f"contributing fraction of shaded beam fragments ({widest.paths} light paths)",
          f"{widest.contributing_fraction:.3f}"),
-        *camera_move_rows(prepared, paths),
+        *camera_move,
         ("peak RSS of the run, MB", f"{peak_rss_mb():.0f}"),
     ]
     lines += ["", f"Critical path, {paths} light paths per pass:", "",
@@ -257,21 +272,22 @@ def run_bench(scene: Scene, *, size: int, path_counts: list[int]) -> str:
     return "\n".join(lines)
 
 
-def run_dsm_bench(scene: Scene, *, size: int, resolutions: list[int],
-                  pass_counts: list[int], paths: int) -> str:
+def run_dsm_bench(scene: Scene, *, resolutions: list[int], pass_counts: list[int],
+                  paths: int, quiet: bool = True) -> str:
     """Deep shadow map cost and accuracy: for each map resolution, the GPU's relative RMSE
     against the CPU reference (per-pixel ray marching) after each pass count, with the same
     seed, so both see the same beams and the difference is the map's alone; and the GPU's
     ms per pass (map build and upload included)."""
-    scene = replace(scene, film=replace(scene.film, width=size, height=size),
-                    render=replace(scene.render, beams_per_pass=paths))
+    scene = replace(scene, render=replace(scene.render, beams_per_pass=paths))
     prepared = prepare(scene)
+    bar = progress_bar(1 + len(resolutions), desc="bench --dsm", unit="step", quiet=quiet)
     cpu = Renderer(prepared, CpuBackend(prepared))
     references = {}
     for n in sorted(pass_counts):
         cpu.run(n)
         references[n] = cpu.image
-    lines = [f"Scene `{scene.source}` at {size}×{size}, {paths} light paths per pass; "
+    bar.update(1)
+    lines = [f"Scene `{scene.source}` at {_film(scene)}, {paths} light paths per pass; "
              "relative RMSE of the GPU against the CPU reference after N passes.", "",
              "| map texels (pass 1) | " + " | ".join(f"N = {n}" for n in sorted(pass_counts))
              + " | ms per pass |", "|---" * (len(pass_counts) + 2) + "|"]
@@ -292,5 +308,7 @@ def run_dsm_bench(scene: Scene, *, size: int, resolutions: list[int],
             gpu.close()
         lines.append(f"| {resolution}² | " + " | ".join(f"{e:.2%}" for e in errors)
                      + f" | {ms:.0f} |")
-    lines += ["", _peak_line(scene, size)]
+        bar.update(1)
+    bar.close()
+    lines += ["", _peak_line(scene)]
     return "\n".join(lines)

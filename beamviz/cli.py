@@ -18,6 +18,7 @@ from beamviz.scene.load import MAX_BEAMS_PER_PASS, MAX_FILM_SIZE
 EXIT_INPUT = 2
 EXIT_NO_BACKEND = 3
 MAX_PIXELS = MAX_FILM_SIZE
+BENCH_SIZE = 512  # default bench film side, pixels
 
 
 def _integer(text: str) -> int:
@@ -91,35 +92,70 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"beamviz: error: {message}\n")
 
 
+def _hidden_alias(parser: argparse.ArgumentParser, flag: str, dest: str, **kwargs) -> None:
+    """An old spelling kept working for one release, without showing in --help."""
+    parser.add_argument(flag, dest=dest, help=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                        **kwargs)
+
+
+def _add_film_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--width", type=_pixels, help="film width in pixels (default: the "
+                                                      "scene's)")
+    parser.add_argument("--height", type=_pixels, help="film height in pixels")
+
+
+def _add_sampling_flags(parser: argparse.ArgumentParser, *, passes_help: str,
+                        beams: bool = True) -> None:
+    if beams:
+        parser.add_argument("--beams-per-pass", type=_beam_count, help="light paths per pass")
+    parser.add_argument("--passes", type=_positive_int, help=passes_help)
+    parser.add_argument("--seed", type=_nonneg_int, help="base seed (default: the scene's)")
+
+
+def _add_backend_flag(parser: argparse.ArgumentParser, default: str | None = "gpu") -> None:
+    parser.add_argument("--backend", choices=("gpu", "cpu"), default=default,
+                        help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
+
+
+def _add_quiet_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar, only the summary")
+
+
+LOCAL_ONLY = "runs on this machine only"
+
+
 def build_parser() -> argparse.ArgumentParser:
     from beamviz import __version__
 
     parser = _Parser(prog="beamviz", description=__doc__)
     parser.add_argument("--version", action="version", version=f"beamviz {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                                metavar="COMMAND")
 
     render = sub.add_parser("render", help="render a scene headless to EXR (and PNG)")
-    render.add_argument("scene", type=_scene, help="scene file (TOML) or bundled scene name")
+    render.add_argument("scene", type=_scene, nargs="?",
+                        help="scene file (TOML) or bundled scene name")
+    render.add_argument("--from", dest="source_image", type=Path, metavar="IMAGE",
+                        help="re-render the image an EXR (or a viewer's JSON) records: its "
+                             "scene file, camera, film, settings, backend and passes")
     render.add_argument("-o", "--output", type=Path, required=True, help="linear EXR output")
     render.add_argument("--png", type=Path, help="also write a tonemapped PNG")
     render.add_argument("--exposure", type=_number, default=0.0, help="PNG exposure in stops")
-    render.add_argument("--passes", type=_positive_int)
+    _add_sampling_flags(render, passes_help="passes to render (default: the scene's)")
     render.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
                         help="stop after the pass that crosses this many seconds")
-    render.add_argument("--beams-per-pass", type=_beam_count, help="light paths per pass")
-    render.add_argument("--width", type=_pixels)
-    render.add_argument("--height", type=_pixels)
+    _add_film_flags(render)
     render.add_argument("--radius", type=_positive_float, help="initial beam radius, m")
     render.add_argument("--alpha", type=_alpha, help="radius reduction α in (0, 1]")
-    render.add_argument("--seed", type=_nonneg_int)
     render.add_argument("--max-bounces", type=_nonneg_int)
     render.add_argument("--kernel", choices=m.KERNELS)
     render.add_argument("--no-jitter", action="store_true",
                         help="no per-pass pixel jitter (no anti-aliasing; e.g. a reference "
                              "for compare --no-jitter)")
-    render.add_argument("--backend", choices=("gpu", "cpu"), default="gpu",
-                        help="gpu: OpenGL rasterization (default); cpu: the float64 reference")
-    render.add_argument("--estimator", default="bb1d", metavar="NAME",
+    # None: gpu, or with --from the backend the image was made with.
+    _add_backend_flag(render, default=None)
+    render.add_argument("--estimator", metavar="NAME",
                         help="medium radiance estimator: bb1d (default) or bp2d on the GPU; "
                              "any of compare's on the CPU (docs/estimators.md)")
     render.add_argument("--checkpoint", type=Path,
@@ -131,18 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
                         help="print the error against this reference image as passes finish")
     render.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
                         help="with --reference: also the error over this region")
-    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_quiet_flag(render)
 
-    view = sub.add_parser("view", help="open the interactive viewer (glfw window)")
+    view = sub.add_parser("view", help=f"open the interactive viewer (glfw window; "
+                                       f"{LOCAL_ONLY})")
     view.add_argument("scene", type=_scene, help="scene file (TOML) or bundled scene name")
     view.add_argument("--script", type=Path, help="timed input events (JSON lines), for tests")
-    view.add_argument("--save-dir", type=Path, default=Path("."),
-                      help="where the S key saves EXR + PNG")
-    view.add_argument("--width", type=_pixels)
-    view.add_argument("--height", type=_pixels)
-    view.add_argument("--beams-per-pass", type=_beam_count)
+    view.add_argument("--out-dir", type=Path, default=Path("."),
+                      help="where the S key saves EXR + PNG + JSON (default: here)")
+    _hidden_alias(view, "--save-dir", "out_dir", type=Path)
+    _add_film_flags(view)
+    _add_sampling_flags(view, passes_help="stop refining after this many passes")
+    _hidden_alias(view, "--max-passes", "passes", type=_positive_int)
     view.add_argument("--zoom", type=_positive_int, help="window pixels per film pixel")
-    view.add_argument("--max-passes", type=_positive_int)
     view.add_argument("--preview-divisor", type=_positive_int, default=2,
                       help="while the camera moves, render a film this many times smaller "
                            "each way (1: always full resolution; default 2)")
@@ -150,46 +187,56 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
     bench.add_argument("scene", type=_scene, nargs="?",
                        help="scene file or bundled scene name (default: spotlight_fog)")
-    bench.add_argument("--size", type=_pixels, default=512, help="image side in pixels")
-    bench.add_argument("--paths", default="1000,10000,100000",
+    bench.add_argument("--width", type=_pixels, default=BENCH_SIZE,
+                       help=f"film width in pixels (default {BENCH_SIZE})")
+    bench.add_argument("--height", type=_pixels, default=BENCH_SIZE,
+                       help=f"film height in pixels (default {BENCH_SIZE})")
+    _hidden_alias(bench, "--size", "size", type=_pixels)
+    bench.add_argument("--beams-per-pass", default="1000,10000,100000", metavar="N[,N...]",
                        help="comma-separated light paths per pass to time")
+    _hidden_alias(bench, "--paths", "beams_per_pass")
+    bench.add_argument("--seed", type=_nonneg_int, help="base seed (default: the scene's)")
     bench.add_argument("--dsm", action="store_true",
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
+    _add_quiet_flag(bench)
 
     compare = sub.add_parser("compare", help="render a scene with several estimators and "
                                               "compare time and error")
     compare.add_argument("scene", type=_scene, help="scene file or bundled scene name")
-    compare.add_argument("--estimators", default="bb1d,bp2d,pp3d",
+    compare.add_argument("--estimators",
                          help="comma-separated: pp3d, bp2d, bp3d, pb3d, pb2d, bb3d, "
-                              "bb2d-query, bb2d-beam, bb1d")
+                              "bb2d-query, bb2d-beam, bb1d (default: bb1d,bp2d on the GPU, "
+                              "bb1d,bp2d,pp3d on the CPU)")
     compare.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
                          help="seconds per estimator (equal time)")
-    compare.add_argument("--passes", type=_positive_int, help="passes per estimator (equal "
-                                                              "count)")
+    _add_sampling_flags(compare, passes_help="passes per estimator (equal count)")
     compare.add_argument("--reference", type=Path, help="reference EXR (default: a long bb1d "
                                                         "render)")
-    compare.add_argument("--width", type=_pixels)
-    compare.add_argument("--height", type=_pixels)
-    compare.add_argument("--out", type=Path, default=Path("compare"),
+    _add_film_flags(compare)
+    compare.add_argument("--out-dir", type=Path, default=Path("compare"),
                          help="folder for the side-by-side PNG and the CSV")
-    compare.add_argument("--backend", choices=("cpu", "gpu"), default="cpu",
-                         help="cpu: every estimator, float64 (default); gpu: bb1d and bp2d "
-                              "as the GPU renders them")
+    _hidden_alias(compare, "--out", "out_dir", type=Path)
+    _add_backend_flag(compare)
     compare.add_argument("--no-jitter", action="store_true",
                          help="turn the per-pass pixel jitter off (isolates the estimators at "
                               "equal time; give a reference without jitter too)")
+    _add_quiet_flag(compare)
 
-    reference = sub.add_parser("reference", help="render a Mitsuba 3 reference of a scene "
-                                                  "(the reference extra)")
+    reference = sub.add_parser("reference", help=f"render a Mitsuba 3 reference of a scene "
+                                                  f"(the reference extra; {LOCAL_ONLY})")
     reference.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     reference.add_argument("-o", "--output", type=Path, required=True, help="reference EXR")
+    _add_film_flags(reference)
     reference.add_argument("--spp", type=_positive_int, default=256, help="samples per pixel")
+    reference.add_argument("--seed", type=_nonneg_int, default=0, help="Mitsuba's seed")
     reference.add_argument("--variant", help="Mitsuba variant (default scalar_rgb, which always "
                                              "runs; llvm_ad_rgb is faster where LLVM is installed)")
+    _add_quiet_flag(reference)
 
-    converge = sub.add_parser("converge", help="error against a reference vs seconds, per "
-                                                "setting (CSV, plot, time-to-error table)")
+    converge = sub.add_parser("converge", help=f"error against a reference vs seconds, per "
+                                                f"setting (CSV, plot, time-to-error table; "
+                                                f"{LOCAL_ONLY})")
     converge.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     converge.add_argument("--reference", type=Path, help="reference EXR (default: Mitsuba)")
     converge.add_argument("--time-budget", type=_positive_float, required=True,
@@ -197,11 +244,16 @@ def build_parser() -> argparse.ArgumentParser:
     converge.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
                           help="alpha, beams_per_pass, radius, kernel, estimator, dsm_resolution, "
                                "dsm_slices, surface_radius, surface_alpha (repeatable)")
-    converge.add_argument("--backend", choices=("gpu", "cpu"), default="gpu")
+    _add_film_flags(converge)
+    _add_sampling_flags(converge, passes_help="at most this many passes per setting")
+    _add_backend_flag(converge)
     converge.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
                           help="also the error over this region (pixels, top-left origin, "
                                "end exclusive; medium: pixels that see no surface)")
-    converge.add_argument("--out", type=Path, default=Path("converge"))
+    converge.add_argument("--out-dir", type=Path, default=Path("converge"),
+                          help="folder for the CSV, the plots and the summary")
+    _hidden_alias(converge, "--out", "out_dir", type=Path)
+    _add_quiet_flag(converge)
 
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=_scene, help="scene file or bundled scene name")
@@ -210,17 +262,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _apply_overrides(scene: m.Scene, args: argparse.Namespace) -> m.Scene:
+    """The scene with the film and render settings the command line gives."""
     film = scene.film
-    if args.width is not None:
+    if getattr(args, "width", None) is not None:
         film = replace(film, width=args.width)
-    if args.height is not None:
+    if getattr(args, "height", None) is not None:
         film = replace(film, height=args.height)
     settings = scene.render
     for key in ("passes", "beams_per_pass", "radius", "alpha", "seed", "max_bounces", "kernel"):
-        value = getattr(args, key)
+        value = getattr(args, key, None)  # each command takes its share of these flags
         if value is not None:
             settings = replace(settings, **{key: value})
-    if args.no_jitter:
+    if getattr(args, "no_jitter", False):
         settings = replace(settings, jitter=False)
     return replace(scene, film=film, render=settings)
 
@@ -267,14 +320,29 @@ class _StopRequest:
         return 128 + (self.signal or signal.SIGINT)
 
 
-def _render(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+def _render_scene(args: argparse.Namespace):
+    """The scene a render command names (a file, or `--from` an image's record) with the
+    command line's overrides, and the record (or None). Settles --backend and --estimator:
+    the record's where one is given, else gpu and bb1d."""
+    from beamviz.output.record import read_record
+    from beamviz.scene.load import load_scene
 
+    if (args.scene is None) == (args.source_image is None):
+        raise BeamvizInputError("render: give a scene, or --from an image to re-render (not "
+                                "both)")
+    record = None if args.source_image is None else read_record(args.source_image)
+    scene = load_scene(args.scene) if record is None else record.scene()
+    args.backend = args.backend or (record.backend if record else "gpu")
+    args.estimator = args.estimator or (record.estimator if record else "bb1d")
+    return _apply_overrides(scene, args), record
+
+
+def _render(args: argparse.Namespace) -> int:
     from beamviz.accuracy.live import LiveError
     from beamviz.budget import check_memory
     from beamviz.checkpoint import Checkpoint, scene_hash
+    from beamviz.progress import progress_bar
     from beamviz.render import Renderer
-    from beamviz.scene.load import load_scene
     from beamviz.scene.prepare import prepare
 
     if args.output.suffix.lower() != ".exr":
@@ -287,7 +355,7 @@ def _render(args: argparse.Namespace) -> int:
         _check_output(args.png, "--png")
     if args.checkpoint is not None:
         _check_output(args.checkpoint, "--checkpoint")
-    scene = _apply_overrides(load_scene(args.scene), args)
+    scene, record = _render_scene(args)
     check_memory(scene)
     # The estimator decides the pass images too (bb1d keeps the fingerprint it always had).
     fingerprint = scene_hash(scene, args.backend if args.estimator == "bb1d"
@@ -315,8 +383,8 @@ def _render(args: argparse.Namespace) -> int:
 
     stop = _StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    bar = tqdm(total=passes, initial=renderer.average.passes, unit="pass", disable=args.quiet,
-               file=sys.stderr, desc=Path(scene.source).stem)
+    bar = progress_bar(passes, initial=renderer.average.passes, unit="pass", quiet=args.quiet,
+                       desc=Path(scene.source).stem)
 
     def on_pass(i: int) -> bool:
         if live is not None:
@@ -341,14 +409,14 @@ def _render(args: argparse.Namespace) -> int:
         bar.close()
     try:
         return _finish_render(args, scene, renderer, stop, prepare_s,
-                              time.perf_counter() - t1, save_checkpoint, live)
+                              time.perf_counter() - t1, save_checkpoint, live, record)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
 
 
 def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
-                   save_checkpoint, live) -> int:
+                   save_checkpoint, live, record) -> int:
     """Write the outputs and print the summary of a render that has stopped."""
     from beamviz.output.exr import write_exr
     from beamviz.output.metadata import image_metadata
@@ -375,7 +443,8 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
         + f"; final radius {renderer.last_radius:.3g} m"
         + (f", surface photons' {renderer.surface_radius(done):.3g} m"
            if done and renderer.plan.surface_photons.on else "")
-        + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)"),
+        + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)")
+        + (f"; remade from {record.path}" if record is not None else ""),
         file=sys.stderr,
     )
     if live is not None and done:
@@ -404,36 +473,39 @@ def _view(args: argparse.Namespace) -> int:
     from beamviz.viewer.app import run_viewer
 
     return run_viewer(args.scene, width=args.width, height=args.height, script=args.script,
-                      save_dir=args.save_dir, beams_per_pass=args.beams_per_pass,
-                      zoom=args.zoom, max_passes=args.max_passes,
+                      save_dir=args.out_dir, beams_per_pass=args.beams_per_pass,
+                      seed=args.seed, zoom=args.zoom, max_passes=args.passes,
                       preview_divisor=args.preview_divisor)
 
 
 def _compare(args: argparse.Namespace) -> int:
     from beamviz.compare import run_compare
-    from beamviz.estimators.registry import ESTIMATORS
+    from beamviz.estimators.registry import ESTIMATORS, GPU_ESTIMATORS
     from beamviz.gpu.context import GpuUnavailable
     from beamviz.output.exr import read_exr
     from beamviz.scene.load import load_scene
 
-    names = [n.strip() for n in args.estimators.split(",") if n.strip()]
+    given = args.estimators or ",".join(GPU_ESTIMATORS if args.backend == "gpu"
+                                        else ("bb1d", "bp2d", "pp3d"))
+    names = [n.strip() for n in given.split(",") if n.strip()]
     unknown = [n for n in names if n not in ESTIMATORS]
     if unknown or not names:
-        raise BeamvizInputError(f"--estimators {args.estimators}: unknown {unknown}; known: "
+        raise BeamvizInputError(f"--estimators {given}: unknown {unknown}; known: "
                                 f"{', '.join(ESTIMATORS)}")
     reference = None
     if args.reference is not None:
         if not args.reference.is_file():
             raise BeamvizInputError(f"--reference {args.reference}: file not found")
         reference = read_exr(args.reference)[0].astype(float)
-    scene = load_scene(args.scene)
-    film = replace(scene.film, width=args.width or scene.film.width,
-                   height=args.height or scene.film.height)
-    args.out.mkdir(parents=True, exist_ok=True)
+    # The pass count is compare's own budget (per estimator), not the scene's.
+    scene = _apply_overrides(load_scene(args.scene), argparse.Namespace(
+        **{**vars(args), "passes": None}))
+    args.out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        table = run_compare(replace(scene, film=film), names, time_budget=args.time_budget,
-                            passes=args.passes, reference=reference, out_dir=args.out,
-                            jitter=False if args.no_jitter else None, backend=args.backend)
+        table = run_compare(scene, names, time_budget=args.time_budget, passes=args.passes,
+                            reference=reference, out_dir=args.out_dir,
+                            jitter=False if args.no_jitter else None, backend=args.backend,
+                            quiet=args.quiet)
     except GpuUnavailable as err:
         raise BackendUnavailableError(f"{err} (use --backend cpu)") from None
     print(table)
@@ -442,15 +514,27 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _reference(args: argparse.Namespace) -> int:
     from beamviz.accuracy.reference import make_reference
+    from beamviz.progress import progress_bar
+    from beamviz.scene.load import load_scene
 
     _check_output(args.output, "-o")
-    print(make_reference(args.scene, spp=args.spp, out=args.output, variant=args.variant))
+    scene = _apply_overrides(load_scene(args.scene), argparse.Namespace(
+        **{**vars(args), "seed": None}))  # --seed is Mitsuba's own
+    with progress_bar(args.spp, desc=Path(scene.source).stem, unit="spp",
+                      quiet=args.quiet) as bar:
+        def progress(spp_done: int, seconds: float) -> None:
+            bar.update(spp_done - bar.n)
+
+        out = make_reference(scene, spp=args.spp, out=args.output, seed=args.seed,
+                             variant=args.variant, progress=progress)
+    print(out)
     return 0
 
 
 def _converge(args: argparse.Namespace) -> int:
     from beamviz.accuracy.converge import run_converge
     from beamviz.accuracy.plots import require_matplotlib
+    from beamviz.scene.load import load_scene
 
     require_matplotlib()  # the extras it ends with, before any work
     if args.reference is None:
@@ -464,9 +548,13 @@ def _converge(args: argparse.Namespace) -> int:
         if not sep or not values:
             raise BeamvizInputError(f"--vary {item}: expected KEY=V1,V2 (e.g. alpha=0.5,0.8)")
         vary[key.strip()] = [v.strip() for v in values.split(",") if v.strip()]
-    args.out.mkdir(parents=True, exist_ok=True)
-    print(run_converge(args.scene, reference=args.reference, time_budget=args.time_budget,
-                       vary=vary, roi=args.roi, out_dir=args.out, backend=args.backend))
+    # --passes caps each setting's run; the time budget decides the rest.
+    scene = _apply_overrides(load_scene(args.scene), argparse.Namespace(
+        **{**vars(args), "passes": None}))
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    print(run_converge(scene, reference=args.reference, time_budget=args.time_budget,
+                       vary=vary, roi=args.roi, out_dir=args.out_dir, backend=args.backend,
+                       max_passes=args.passes, quiet=args.quiet))
     return 0
 
 
@@ -476,19 +564,24 @@ def _bench(args: argparse.Namespace) -> int:
     from beamviz.scene.load import load_scene
 
     try:
-        counts = [int(x) for x in args.paths.split(",")]
+        counts = [int(x) for x in args.beams_per_pass.split(",")]
     except ValueError:
-        raise BeamvizInputError(
-            f"--paths {args.paths}: expected integers like 1000,10000") from None
+        raise BeamvizInputError(f"--beams-per-pass {args.beams_per_pass}: expected integers "
+                                "like 1000,10000") from None
     if not counts or min(counts) < 1:
-        raise BeamvizInputError(f"--paths {args.paths}: every count must be ≥ 1")
+        raise BeamvizInputError(f"--beams-per-pass {args.beams_per_pass}: every count must "
+                                "be ≥ 1")
+    size = getattr(args, "size", None)  # the old spelling: a square film
+    width, height = (size, size) if size is not None else (args.width, args.height)
+    default = "smoke_shaft" if args.dsm else "spotlight_fog"
+    scene = load_scene(args.scene or data_folder("scenes") / f"{default}.toml")
+    scene = _apply_overrides(scene, argparse.Namespace(width=width, height=height,
+                                                       seed=args.seed))
     if args.dsm:
-        path = args.scene or data_folder("scenes") / "smoke_shaft.toml"
-        print(run_dsm_bench(load_scene(path), size=args.size, resolutions=[16, 32, 64, 128],
-                            pass_counts=[1, 4, 16], paths=counts[0]))
+        print(run_dsm_bench(scene, resolutions=[16, 32, 64, 128], pass_counts=[1, 4, 16],
+                            paths=counts[0], quiet=args.quiet))
         return 0
-    path = args.scene or data_folder("scenes") / "spotlight_fog.toml"
-    print(run_bench(load_scene(path), size=args.size, path_counts=counts))
+    print(run_bench(scene, path_counts=counts, quiet=args.quiet))
     return 0
 
 

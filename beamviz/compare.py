@@ -37,6 +37,7 @@ from beamviz.estimators import registry
 from beamviz.output.atomic import write_atomically
 from beamviz.output.exr import write_exr
 from beamviz.output.png import tonemap
+from beamviz.progress import progress_bar
 from beamviz.render import Renderer, make_backend
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
@@ -101,7 +102,7 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
                 time_budget: float | None, passes: int | None,
                 reference: np.ndarray | None, out_dir: Path,
                 reference_passes: int | None = None, exposure: float | None = None,
-                jitter: bool | None = None, backend: str = "cpu") -> str:
+                jitter: bool | None = None, backend: str = "cpu", quiet: bool = True) -> str:
     """Render `scene` with each of `estimators` and compare them.
 
     Parameters
@@ -127,6 +128,7 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
         estimators alone (then render or pass a reference without jitter too).
     backend : "cpu" (every estimator, float64) or "gpu" (bb1d and bp2d only; the rendered
         reference then comes from the GPU's bb1d as well).
+    quiet : no progress bar (one step per estimator, and one for a rendered reference).
 
     Returns the results as a Markdown table.
     """
@@ -169,8 +171,12 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
 
     images: dict[str, np.ndarray] = {}
     rows: list[CompareRow] = []
+    bar = progress_bar(len(estimators) + (reference is None), unit="render", quiet=quiet,
+                       desc=Path(prepared.scene.source).stem)
     for name in estimators:
+        bar.set_postfix_str(name)
         image, renderer, seconds = _render(prepared, name, passes, time_budget, backend)
+        bar.update(1)
         images[name] = image
         c = renderer.counters.values
         rows.append(CompareRow(
@@ -190,8 +196,10 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
             ref_passes, ref_budget = MAX_PASSES, REFERENCE_FACTOR * time_budget
         else:
             ref_passes, ref_budget = REFERENCE_FACTOR * passes, None
+        bar.set_postfix_str(f"reference ({REFERENCE_ESTIMATOR})")
         reference, ref_run, ref_seconds = _render(prepared, REFERENCE_ESTIMATOR, ref_passes,
                                                   ref_budget, backend)
+        bar.update(1)
         ref_passes = ref_run.average.passes
         write_exr(out_dir / "reference.exr", reference,
                   {"estimator": REFERENCE_ESTIMATOR, "passes": ref_passes,
@@ -199,6 +207,7 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
         ref_label = f"reference: {REFERENCE_ESTIMATOR} ({backend}), {ref_passes} passes"
     else:
         ref_label = "reference (given)"
+    bar.close()
     rows = [_with_errors(r, images[r.estimator], reference) for r in rows]
 
     _write_csv(out_dir / "compare.csv", rows)

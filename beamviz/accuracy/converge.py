@@ -360,11 +360,13 @@ def write_csv(path: Path, curves: list[tuple[str, Curve]]) -> None:
                 writer.writerow(row)
 
 
-def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_budget: float,
-                 vary: dict[str, list] | None, roi: Any, out_dir: str | os.PathLike,
-                 backend: str = "gpu", reference_spp: int = DEFAULT_REFERENCE_SPP,
-                 max_passes: int | None = None, block: int = 1, repeats: int = 1) -> str:
-    """`beamviz converge`: error-vs-time curves of a scene file (see the module docstring).
+def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
+                 time_budget: float, vary: dict[str, list] | None, roi: Any,
+                 out_dir: str | os.PathLike, backend: str = "gpu",
+                 reference_spp: int = DEFAULT_REFERENCE_SPP, max_passes: int | None = None,
+                 block: int = 1, repeats: int = 1, quiet: bool = True) -> str:
+    """`beamviz converge`: error-vs-time curves of a scene (a file, or a loaded `Scene`; see
+    the module docstring).
 
     reference : an EXR from `make_reference` (its halves beside it give the reference's
         noise); None renders or reuses the cached Mitsuba reference at `reference_spp`.
@@ -378,11 +380,13 @@ def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_
         light inside a medium) 4 lets it resolve errors 4× smaller, at a coarser scale.
     repeats : independent runs per setting (seeds seed, seed + 1, …), averaged into one
         expected-error curve (`average_curves`); the CSV holds every run and the mean.
+    quiet : no progress bar (one step per run of a setting).
     Returns the Markdown summary (also written to out_dir/summary.md).
     """
     from beamviz.accuracy import plots
     from beamviz.accuracy.mitsuba_scene import surface_pixels
     from beamviz.output.exr import write_exr
+    from beamviz.progress import progress_bar
     from beamviz.scene.load import load_scene
     from beamviz.scene.prepare import prepare
 
@@ -396,7 +400,8 @@ def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_
     if out.exists() and not out.is_dir():
         raise BeamvizInputError(f"{out}: exists and is not a folder")
     runs_vary = parse_vary(vary)
-    scene = load_scene(scene_path)
+    if not isinstance(scene, m.Scene):
+        scene = load_scene(scene)
     prepared = prepare(scene)
     shape = (scene.film.height, scene.film.width)
     try:
@@ -415,9 +420,13 @@ def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_
 
     curves: list[Curve] = []
     every_run: list[tuple[int, Curve]] = []
-    for key, value, run_scene, estimator in _settings_list(scene, runs_vary):
+    settings = _settings_list(scene, runs_vary)
+    bar = progress_bar(len(settings) * repeats, desc=Path(scene.source).stem, unit="run",
+                       quiet=quiet)
+    for key, value, run_scene, estimator in settings:
         runs = []
         for r in range(repeats):
+            bar.set_postfix_str(f"{key}={value}" if key != "scene" else "scene", refresh=False)
             seeded = replace(run_scene, render=replace(run_scene.render,
                                                        seed=run_scene.render.seed + r))
             curve, image = measure_curve(replace(prepared, scene=seeded), ref,
@@ -431,7 +440,9 @@ def run_converge(scene_path: str | os.PathLike, *, reference: Path | None, time_
                 write_exr(out / f"final_{name}.exr", image,
                           {"scene": scene.source, "setting": curve.label,
                            "passes": curve.passes[-1], "seconds": f"{curve.seconds[-1]:.3f}"})
+            bar.update(1)
         curves.append(average_curves(runs))
+    bar.close()
 
     rows = every_run if repeats > 1 else []
     write_csv(out / "converge.csv", [*((str(r), c) for r, c in rows),

@@ -28,6 +28,7 @@ import numpy as np
 from beamviz.accuracy import metrics
 from beamviz.accuracy.mitsuba_scene import MitsubaSpec, convert
 from beamviz.errors import BeamvizInputError
+from beamviz.scene.model import Scene
 from beamviz.scene.prepare import PreparedScene
 
 DEFAULT_VARIANT = "scalar_rgb"
@@ -237,13 +238,13 @@ def load_reference(path: str | os.PathLike) -> Reference:
                      meta.get("variant", ""), notes)
 
 
-def make_reference(scene_path: str | os.PathLike, *, spp: int, out: str | os.PathLike,
+def make_reference(scene: str | os.PathLike | Scene, *, spp: int, out: str | os.PathLike,
                    seed: int = 0, variant: str | None = None, cache_dir: Path | None = None,
                    allow_mismatch: bool = False,
                    progress: Callable[[int, float], None] | None = None) -> Path:
     """`beamviz reference`: render (or fetch from the cache) the Mitsuba reference of a scene
-    file at `spp` samples per pixel and write it to `out` (.exr) with its two halves beside
-    it. Returns `out`."""
+    (a file, or a loaded `Scene`) at `spp` samples per pixel and write it to `out` (.exr)
+    with its two halves beside it. Returns `out`."""
     from beamviz.scene.load import load_scene
     from beamviz.scene.prepare import prepare
 
@@ -255,7 +256,7 @@ def make_reference(scene_path: str | os.PathLike, *, spp: int, out: str | os.Pat
     if spp < 2:
         raise BeamvizInputError(f"spp {spp}: a reference needs at least 2 samples per pixel "
                                 "(two independent halves)")
-    prepared = prepare(load_scene(scene_path))
+    prepared = prepare(scene if isinstance(scene, Scene) else load_scene(scene))
     ref = cached_reference(prepared, spp=spp, seed=seed, variant=variant, cache_dir=cache_dir,
                            allow_mismatch=allow_mismatch, progress=progress)
     return save_reference(ref, out)

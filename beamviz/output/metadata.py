@@ -25,8 +25,11 @@ def image_metadata(prepared: PreparedScene, *, passes: int, backend: str, estima
     """The header attributes of an image of `prepared` holding `passes` passes."""
     scene, settings = prepared.scene, prepared.settings
     camera = scene.camera
+    source = Path(scene.source)
     meta: dict[str, str | int | float] = {
-        "scene": scene.source, "scene_sha256": scene_sha256(scene.source),
+        # An absolute path, so that `render --from` finds the file from any folder.
+        "scene": str(source.resolve()) if source.is_file() else scene.source,
+        "scene_sha256": scene_sha256(scene.source),
         "version": __version__, "passes": passes, "backend": backend, "estimator": estimator,
         "complete": "yes" if complete else "no",
         "film": f"{scene.film.width}x{scene.film.height}",

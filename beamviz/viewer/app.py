@@ -323,6 +323,8 @@ class ViewerApp:
         view = {**c.snapshot(), **view_of(r.prepared.scene), "passes": r.average.passes}
         meta = {**image_metadata(r.prepared, passes=r.average.passes, backend=r.backend.name,
                                  estimator=r.backend.estimator), "viewer": "yes"}
+        # What `render --from` needs to check and remake the image, as the EXR says it.
+        view.update({key: meta[key] for key in ("scene", "scene_sha256", "estimator")})
         exr, png, sidecar = (base.with_suffix(s) for s in (".exr", ".png", ".json"))
         write_exr(exr, mean, meta)
         # The PNG is what the window shows: the display pass's curve is the PNG tonemap of
@@ -366,8 +368,8 @@ def _check_size(value: int | None, flag: str) -> None:
 
 def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None = None,
                script: Path | None = None, save_dir: Path = Path("."),
-               beams_per_pass: int | None = None, zoom: int | None = None,
-               max_passes: int | None = None, visible: bool = True,
+               beams_per_pass: int | None = None, seed: int | None = None,
+               zoom: int | None = None, max_passes: int | None = None, visible: bool = True,
                preview_divisor: int = PREVIEW_DIVISOR) -> int:
     """Open the interactive viewer on `scene_path`; return the exit status.
 
@@ -380,6 +382,7 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
         the interactive code paths; without one the viewer runs until closed.
     save_dir : where S (and the script's screenshot/dump) write; must exist.
     beams_per_pass : light paths per pass (default: the scene's).
+    seed : base seed (default: the scene's).
     zoom : window pixels per film pixel (default: enough for a window ≥ 512 pixels wide).
     max_passes : stop shooting after this many passes of a view (default: never).
     visible : False opens a hidden window (the loop, input and saving work the same).
@@ -408,8 +411,11 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     scene = load_scene(scene_path)
     film = replace(scene.film, width=width or scene.film.width,
                    height=height or scene.film.height)
-    render = scene.render if beams_per_pass is None else replace(
-        scene.render, beams_per_pass=beams_per_pass)
+    render = scene.render
+    if beams_per_pass is not None:
+        render = replace(render, beams_per_pass=beams_per_pass)
+    if seed is not None:
+        render = replace(render, seed=seed)
     scene = replace(scene, film=film, render=render)
     events = load_script(script) if script is not None else []
     try:

@@ -394,7 +394,8 @@ def view_of(scene: m.Scene) -> dict[str, Any]:
     cam, r = scene.camera, scene.render
     return {
         "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
-                   "up": list(cam.up), "fov": cam.fov},
+                   "up": list(cam.up), "fov": cam.fov, "lens_radius": cam.lens_radius,
+                   "focus_distance": cam.focus_distance},
         "film": {"width": scene.film.width, "height": scene.film.height},
         # Every render setting but the pass count (the view records the passes it holds).
         "render": {f.name: getattr(r, f.name) for f in fields(r) if f.name != "passes"},
@@ -406,7 +407,9 @@ def scene_with_view(scene: m.Scene, view: dict[str, Any]) -> m.Scene:
     render settings the viewer showed, so a headless render can reproduce its image."""
     cam = view["camera"]
     camera = m.Camera(position=tuple(cam["position"]), look_at=tuple(cam["look_at"]),
-                      up=tuple(cam["up"]), fov=cam["fov"])
+                      up=tuple(cam["up"]), fov=cam["fov"],
+                      lens_radius=cam.get("lens_radius", 0.0),
+                      focus_distance=cam.get("focus_distance"))
     film = m.Film(**view["film"])
     render = replace(scene.render, **view["render"])
     return replace(scene, camera=camera, film=film, render=render)
