@@ -25,13 +25,14 @@ import csv
 import math
 import os
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from beamviz.accuracy import metrics
+from beamviz.accuracy.curves import Curve, average_curves
 from beamviz.accuracy.reference import Reference, cached_reference, load_reference
 from beamviz.errors import BeamvizInputError
 from beamviz.scene import model as m
@@ -54,77 +55,6 @@ _RENDER_KEYS: dict[str, tuple[type, Any]] = {
     "surface_alpha": (float, lambda v: 0.0 < v <= 1.0),
 }
 VARY_KEYS = (*_RENDER_KEYS, "estimator")
-
-
-@dataclass
-class Curve:
-    """Error after every pass of one setting."""
-
-    key: str  # the varied setting ("scene" when nothing varies)
-    value: Any
-    backend: str
-    estimator: str
-    passes: list[int] = field(default_factory=list)
-    seconds: list[float] = field(default_factory=list)
-    radius: list[float] = field(default_factory=list)
-    full: list[metrics.ErrorReport] = field(default_factory=list)
-    roi: list[metrics.ErrorReport] = field(default_factory=list)
-    runs: int = 1  # independent runs (seeds) averaged into this curve
-
-    @property
-    def label(self) -> str:
-        return "scene settings" if self.key == "scene" else f"{self.key}={self.value}"
-
-    def errors(self, *, roi: bool = False, corrected: bool = True) -> np.ndarray:
-        reports = self.roi if roi else self.full
-        if corrected and reports and math.isfinite(reports[0].corrected_rel_rmse):
-            return np.array([r.corrected_rel_rmse for r in reports])
-        return np.array([r.rel_rmse for r in reports])
-
-    def resolution(self, *, roi: bool = False) -> float:
-        """Smallest corrected error the reference can resolve (NaN without halves)."""
-        reports = self.roi if roi else self.full
-        return reports[0].resolution_rel_rmse if reports else float("nan")
-
-    def late_slope(self, *, roi: bool = False) -> float:
-        """Log-log slope of the error against passes over the last four octaves of the run
-        (passes N/16 … N, each octave weighted alike), using only errors above twice the
-        reference's resolution (NaN with fewer than 8 passes or 3 usable points)."""
-        n = np.asarray(self.passes)
-        if len(n) < 8:
-            return float("nan")
-        e = self.errors(roi=roi)
-        floor = self.resolution(roi=roi)
-        e = np.where(e > (2.0 * floor if math.isfinite(floor) else 0.0), e, 0.0)
-        return metrics.octave_slope(n, e, max(2, int(n[-1]) // 16), int(n[-1]))
-
-
-def _mean_report(reports: list[metrics.ErrorReport]) -> metrics.ErrorReport:
-    mse = float(np.mean([r.rel_mse for r in reports]))
-    corrected = float(np.mean([r.corrected_rel_mse for r in reports]))
-    first = reports[0]
-    return metrics.ErrorReport(mse, metrics.rmse_of(mse), corrected, metrics.rmse_of(corrected)
-                               if math.isfinite(corrected) else float("nan"),
-                               first.noise_rel_rmse, first.resolution_rel_rmse)
-
-
-def average_curves(curves: list[Curve]) -> Curve:
-    """The expected error curve of independent runs of one setting: their MSEs (and times)
-    averaged pass by pass over the passes every run reached. One run's error wanders with
-    its rare bright passes; the average is what a setting should be judged by. (The
-    reference's resolution does not average down: every run shares the reference.)"""
-    if len(curves) == 1:
-        return curves[0]
-    n = min(len(c.passes) for c in curves)
-    first = curves[0]
-    out = Curve(first.key, first.value, first.backend, first.estimator,
-                passes=first.passes[:n], runs=len(curves))
-    out.seconds = [float(np.mean([c.seconds[k] for c in curves])) for k in range(n)]
-    out.radius = first.radius[:n]
-    out.full = [_mean_report([c.full[k] for c in curves]) for k in range(n)]
-    if first.roi:
-        out.roi = [_mean_report([c.roi[k] for c in curves]) for k in range(n)]
-    return out
 
 
 def _coerce(key: str, value: Any) -> Any:
@@ -161,19 +91,16 @@ def parse_vary(vary: dict[str, list] | None) -> dict[str, list]:
     return out
 
 
-def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d"):
-    """The renderer backend: the GPU rasterizer for the estimators it draws (bb1d, bp2d)
-    unless `backend` is "cpu"; the CPU reference for every other estimator."""
-    from beamviz.estimators.registry import GPU_ESTIMATORS
-    from beamviz.render import make_backend as backend_for
+def check_estimators(prepared: PreparedScene, backend: str, estimators: list[str]) -> None:
+    """Refuse, before any work, an estimator that `backend` cannot render for this scene
+    (the one policy of `render.make_backend`: no silent switch to another backend)."""
+    from beamviz.estimators.registry import check_supported
 
-    if backend not in ("gpu", "cpu"):
-        raise BeamvizInputError(f"backend {backend!r}: expected 'gpu' or 'cpu'")
-    try:
-        return backend_for(prepared, backend if estimator in GPU_ESTIMATORS else "cpu",
-                           estimator)
-    except ValueError as err:  # e.g. bp2d with grid media
-        raise BeamvizInputError(f"--vary estimator={estimator}: {err}") from None
+    for estimator in estimators:
+        try:
+            check_supported(estimator, prepared.media, backend)
+        except ValueError as err:
+            raise BeamvizInputError(f"--vary estimator={estimator}: {err}") from None
 
 
 def blocked(reference: Reference, roi: metrics.Roi, block: int
@@ -200,7 +127,7 @@ def measure_curve(prepared: PreparedScene, reference: Reference, *, time_budget:
     """Render `prepared` progressively for `time_budget` seconds (or `max_passes` passes),
     measuring the error against `reference` after every pass (of block × block means when
     `block` > 1). Returns the curve and the last image."""
-    from beamviz.render import Renderer
+    from beamviz.render import Renderer, make_backend
 
     be = make_backend(prepared, backend, estimator)
     renderer = Renderer(prepared, be)
@@ -372,8 +299,8 @@ def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
         noise); None renders or reuses the cached Mitsuba reference at `reference_spp`.
     time_budget : seconds of rendering per setting.
     vary : {"alpha": [0.5, 0.8], "beams_per_pass": [...], "estimator": [...], ...}; each key is
-        varied on its own around the scene's settings. Estimators the GPU does not draw (all
-        but bb1d and bp2d) run on the CPU backend.
+        varied on its own around the scene's settings. Every run uses `backend`; an
+        estimator it cannot render for the scene is refused before any work.
     roi : None, "x0,y0,x1,y1" / (x0, y0, x1, y1) pixels (top-left origin, end exclusive),
         "medium" (pixels that see no surface) or an (H, W) bool mask.
     block : measure errors of block × block means (1: pixels). With a noisy reference (a
@@ -403,6 +330,8 @@ def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
     if not isinstance(scene, m.Scene):
         scene = load_scene(scene)
     prepared = prepare(scene)
+    settings = _settings_list(scene, runs_vary)
+    check_estimators(prepared, backend, sorted({estimator for *_, estimator in settings}))
     shape = (scene.film.height, scene.film.width)
     try:
         mask = metrics.parse_roi(roi, shape, lambda: surface_pixels(prepared))
@@ -420,7 +349,6 @@ def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
 
     curves: list[Curve] = []
     every_run: list[tuple[int, Curve]] = []
-    settings = _settings_list(scene, runs_vary)
     bar = progress_bar(len(settings) * repeats, desc=Path(scene.source).stem, unit="run",
                        quiet=quiet)
     for key, value, run_scene, estimator in settings:

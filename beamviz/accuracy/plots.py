@@ -11,14 +11,11 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from beamviz.accuracy.curves import Curve
 from beamviz.errors import BeamvizInputError
-
-if TYPE_CHECKING:
-    from beamviz.accuracy.converge import Curve
 
 
 def require_matplotlib() -> None:

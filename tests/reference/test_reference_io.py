@@ -151,3 +151,14 @@ def test_parse_vary_checks_keys_and_values():
         parse_vary({"dsm_slices": [0]})
     with pytest.raises(BeamvizInputError, match="unknown estimator"):
         parse_vary({"estimator": ["nope"]})
+
+
+def test_run_converge_refuses_an_estimator_its_backend_cannot_draw(scene_file, tmp_path):
+    """One backend policy: a CPU-only estimator on the GPU backend is refused before any
+    work, not silently rendered on the CPU."""
+    ref = tmp_path / "ref.exr"
+    with pytest.raises(BeamvizInputError, match=r"estimator=pp3d.*no GPU implementation"):
+        run_converge(scene_file, reference=ref, time_budget=1.0,
+                     vary={"estimator": ["bb1d", "pp3d"]}, roi=None, out_dir=tmp_path / "o",
+                     backend="gpu")
+    assert not (tmp_path / "o").exists()
