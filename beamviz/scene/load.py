@@ -19,21 +19,26 @@ import numpy as np
 
 from beamviz.errors import SceneError
 from beamviz.scene import model as m
+from beamviz.scene import schema
+from beamviz.scene.schema import MAX_BEAMS_PER_PASS as MAX_BEAMS_PER_PASS
+from beamviz.scene.schema import MAX_FILM_SIZE as MAX_FILM_SIZE
 
 MESH_SUFFIXES = (".obj", ".ply")
-MAX_FILM_SIZE = 16384  # pixels per side
-MAX_BEAMS_PER_PASS = 10**9  # light paths per pass (memory is checked again before a render)
 
 
 class _Table:
-    """One TOML table being read; remembers which keys were used so leftovers are errors."""
+    """One TOML table being read against its layout in `schema`; remembers which keys were
+    used so leftovers are errors."""
 
-    def __init__(self, data: Any, key: str, source: str) -> None:
+    def __init__(self, data: Any, key: str, source: str,
+                 spec: schema.Table | schema.Variants) -> None:
         if not isinstance(data, Mapping):
             raise SceneError(source, key, f"must be a table, got {_kind(data)}")
         self.data = data
         self.key = key
         self.source = source
+        self.spec = spec
+        self.keys = spec.by_name()
         self.used: set[str] = set()
 
     def path(self, name: str) -> str:
@@ -45,80 +50,81 @@ class _Table:
     def has(self, name: str) -> bool:
         return name in self.data
 
-    def raw(self, name: str, default: Any = ...) -> Any:
+    def typed(self) -> str:
+        """Read `type` and take on the keys of that variant."""
+        assert isinstance(self.spec, schema.Variants)
+        kind = self.get("type")
+        self.keys = self.spec.by_name(kind)
+        return kind
+
+    def raw(self, name: str) -> Any:
         self.used.add(name)
         if name not in self.data:
-            if default is ...:
-                unread = [k for k in self.data if isinstance(k, str) and k not in self.used]
-                near = difflib.get_close_matches(name, unread, n=1)
+            default = self.keys[name].default
+            if default is schema.REQUIRED:
+                unknown = [k for k in self.data if isinstance(k, str) and k not in self.keys]
+                near = difflib.get_close_matches(name, unknown, n=1)
                 if near:
                     raise self.error(near[0], f"unknown key (did you mean {name!r}?)")
                 raise self.error(name, "is required")
             return default
         return self.data[name]
 
-    def number(
-        self,
-        name: str,
-        default: Any = ...,
-        *,
-        low: float | None = None,
-        high: float | None = None,
-        low_open: bool = False,
-        high_open: bool = False,
-    ) -> float:
-        value = self.raw(name, default)
-        return _check_number(value, self.error, name, low, high, low_open, high_open)
+    def get(self, name: str) -> Any:
+        """The checked value of key `name` (its default when absent; None for an optional key
+        without one)."""
+        key = self.keys[name]
+        if key.default is None and name not in self.data:
+            self.used.add(name)
+            return None
+        value = self.raw(name)
+        if key.kind in (schema.NUMBER, schema.VEC2, schema.VEC3):
+            bounds = (key.low, key.high, key.low_open, key.high_open)
+            if key.kind == schema.NUMBER:
+                return _check_number(value, self.error, name, *bounds)
+            return self._vector(name, value, 2 if key.kind == schema.VEC2 else 3, *bounds)
+        if key.kind == schema.INTEGER:
+            return self._integer(name, value, key)
+        if key.kind == schema.BOOLEAN:
+            if not isinstance(value, bool):
+                raise self.error(name, f"must be true or false, got {_kind(value)}")
+            return value
+        if key.kind == schema.STRING:
+            if not isinstance(value, str):
+                raise self.error(name, f"must be a string, got {_kind(value)}")
+            if key.choices and value not in key.choices:
+                raise self.error(name, f"must be one of {', '.join(key.choices)}; got {value!r}")
+            return value
+        assert key.kind == schema.TABLE and key.table is not None, key
+        return _Table(value, self.path(name), self.source, key.table)
 
-    def integer(self, name: str, default: Any = ..., *, low: int | None = None,
-                high: int = 2**63 - 1) -> int:
-        value = self.raw(name, default)
+    def values(self) -> dict[str, Any]:
+        """Every key of the table, checked, by name."""
+        return {name: self.get(name) for name in self.keys}
+
+    def _integer(self, name: str, value: Any, key: schema.Key) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {_kind(value)}")
-        if low is not None and value < low:
-            raise self.error(name, f"must be ≥ {low}, got {_short(value)}")
+        if key.low is not None and value < key.low:
+            raise self.error(name, f"must be ≥ {key.low}, got {_short(value)}")
+        high = 2**63 - 1 if key.high is None else key.high
         if value > high:
-            raise self.error(name, f"must be ≤ {high}, got {_short(value)}")
+            unit = f" {key.unit}" if key.unit else ""
+            raise self.error(name, f"must be ≤ {high}{unit}, got {_short(value)}")
         return value
 
-    def boolean(self, name: str, default: Any = ...) -> bool:
-        value = self.raw(name, default)
-        if not isinstance(value, bool):
-            raise self.error(name, f"must be true or false, got {_kind(value)}")
-        return value
-
-    def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] = ()) -> str:
-        value = self.raw(name, default)
-        if not isinstance(value, str):
-            raise self.error(name, f"must be a string, got {_kind(value)}")
-        if choices and value not in choices:
-            raise self.error(name, f"must be one of {', '.join(choices)}; got {value!r}")
-        return value
-
-    def vector(
-        self, name: str, default: Any = ..., *, size: int = 3, low: float | None = None,
-        high: float | None = None,
-    ) -> tuple[float, ...]:
-        value = self.raw(name, default)
+    def _vector(self, name: str, value: Any, size: int, *bounds) -> tuple[float, ...]:
         if isinstance(value, int | float) and not isinstance(value, bool) and size == 3:
             value = [value] * 3  # a grey colour or a uniform scale may be written as one number
         if not isinstance(value, list | tuple) or len(value) != size:
             raise self.error(name, f"must be a list of {size} numbers, got {_kind(value)}")
-        return tuple(
-            _check_number(v, self.error, f"{name}[{i}]", low, high, False, False)
-            for i, v in enumerate(value)
-        )
-
-    def table(self, name: str, default: Any = ...) -> _Table | None:
-        value = self.raw(name, default)
-        if value is None:
-            return None
-        return _Table(value, self.path(name), self.source)
+        return tuple(_check_number(v, self.error, f"{name}[{i}]", *bounds)
+                     for i, v in enumerate(value))
 
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
         if unknown:
-            known = ", ".join(sorted(self.used))
+            known = ", ".join(sorted(self.keys))
             raise self.error(unknown[0], f"unknown key (known keys here: {known})")
 
 
@@ -171,18 +177,13 @@ def _nonzero(t: _Table, name: str, vec: tuple[float, ...]) -> tuple[float, ...]:
 
 
 def _film(t: _Table) -> m.Film:
-    film = m.Film(width=t.integer("width", 256, low=1), height=t.integer("height", 256, low=1))
-    for name, value in (("width", film.width), ("height", film.height)):
-        if value > MAX_FILM_SIZE:
-            raise t.error(name, f"must be ≤ {MAX_FILM_SIZE} pixels, got {value}")
-    return film
+    return m.Film(**t.values())
 
 
 def _camera(t: _Table) -> m.Camera:
-    position = t.vector("position", (0.0, 1.0, 4.0))
-    look_at = t.vector("look_at", (0.0, 1.0, 0.0))
-    up = _nonzero(t, "up", t.vector("up", (0.0, 1.0, 0.0)))
-    fov = t.number("fov", 40.0, low=0.0, high=180.0, low_open=True, high_open=True)
+    position, look_at = t.get("position"), t.get("look_at")
+    up = _nonzero(t, "up", t.get("up"))
+    fov = t.get("fov")
     view = [b - a for a, b in zip(position, look_at, strict=True)]
     if math.hypot(*view) < 1e-9:
         raise t.error("look_at", "must differ from camera.position (the view direction is zero)")
@@ -193,55 +194,34 @@ def _camera(t: _Table) -> m.Camera:
     )
     if math.hypot(*cross) < 1e-9 * math.hypot(*view) * math.hypot(*up):
         raise t.error("up", "must not be parallel to the view direction (look_at - position)")
-    lens_radius = t.number("lens_radius", 0.0, low=0.0)
-    focus = (t.number("focus_distance", low=0.0, low_open=True) if t.has("focus_distance")
-             else None)
     return m.Camera(position=position, look_at=look_at, up=up, fov=fov,
-                    lens_radius=lens_radius, focus_distance=focus)
+                    lens_radius=t.get("lens_radius"), focus_distance=t.get("focus_distance"))
 
 
 def _render(t: _Table) -> m.RenderSettings:
-    d = m.RenderSettings()
-    return m.RenderSettings(
-        passes=t.integer("passes", d.passes, low=1),
-        beams_per_pass=t.integer("beams_per_pass", d.beams_per_pass, low=1,
-                                 high=MAX_BEAMS_PER_PASS),
-        radius=t.number("radius", d.radius, low=0.0, low_open=True),
-        alpha=t.number("alpha", d.alpha, low=0.0, high=1.0, low_open=True),
-        max_bounces=t.integer("max_bounces", d.max_bounces, low=0),
-        seed=t.integer("seed", d.seed, low=0),
-        kernel=t.string("kernel", d.kernel, choices=m.KERNELS),
-        jitter=t.boolean("jitter", d.jitter),
-        dsm_resolution=t.integer("dsm_resolution", d.dsm_resolution, low=1),
-        dsm_slices=t.integer("dsm_slices", d.dsm_slices, low=1),
-        surface_radius=(t.number("surface_radius", low=0.0, low_open=True)
-                        if t.has("surface_radius") else None),
-        surface_alpha=t.number("surface_alpha", d.surface_alpha, low=0.0, high=1.0,
-                               low_open=True),
-    )
+    return m.RenderSettings(**t.values())
 
 
 def _point_light(t: _Table) -> m.PointLight:
-    return m.PointLight(position=t.vector("position"), power=t.vector("power", low=0.0))
+    return m.PointLight(position=t.get("position"), power=t.get("power"))
 
 
 def _spot_light(t: _Table) -> m.SpotLight:
     return m.SpotLight(
-        position=t.vector("position"),
-        direction=_nonzero(t, "direction", t.vector("direction")),
-        cone_angle=t.number("cone_angle", low=0.0, high=90.0, low_open=True),
-        power=t.vector("power", low=0.0),
+        position=t.get("position"),
+        direction=_nonzero(t, "direction", t.get("direction")),
+        cone_angle=t.get("cone_angle"),
+        power=t.get("power"),
     )
 
 
 def _directional_light(t: _Table) -> m.DirectionalLight:
-    aperture = t.table("aperture")
-    assert aperture is not None
+    aperture = t.get("aperture")
     light = m.DirectionalLight(
-        direction=_nonzero(t, "direction", t.vector("direction")),
-        irradiance=t.vector("irradiance", low=0.0),
-        aperture_center=aperture.vector("center"),
-        aperture_radius=aperture.number("radius", low=0.0, low_open=True),
+        direction=_nonzero(t, "direction", t.get("direction")),
+        irradiance=t.get("irradiance"),
+        aperture_center=aperture.get("center"),
+        aperture_radius=aperture.get("radius"),
     )
     aperture.finish()
     return light
@@ -255,10 +235,10 @@ LIGHT_TYPES: dict[str, Callable[[_Table], m.Light]] = {
 
 
 def _box(t: _Table, name: str) -> m.AABB | None:
-    box = t.table(name, None)
+    box = t.get(name)
     if box is None:
         return None
-    lo, hi = box.vector("min"), box.vector("max")
+    lo, hi = box.get("min"), box.get("max")
     box.finish()
     if any(a >= b for a, b in zip(lo, hi, strict=True)):
         raise box.error("max", "must be greater than min on every axis")
@@ -267,10 +247,10 @@ def _box(t: _Table, name: str) -> m.AABB | None:
 
 def _homogeneous(t: _Table) -> m.HomogeneousMedium:
     return m.HomogeneousMedium(
-        name=t.string("name"),
-        sigma_a=t.vector("sigma_a", low=0.0),
-        sigma_s=t.vector("sigma_s", low=0.0),
-        g=t.number("g", 0.0, low=-1.0, high=1.0, low_open=True, high_open=True),
+        name=t.get("name"),
+        sigma_a=t.get("sigma_a"),
+        sigma_s=t.get("sigma_s"),
+        g=t.get("g"),
         box=_box(t, "box"),
     )
 
@@ -279,25 +259,17 @@ MAX_GRID_VOXELS = 256**3
 
 
 def _noise(t: _Table) -> m.NoiseDensity:
-    d = m.NoiseDensity()
-    resolution = tuple(int(v) for v in t.vector("resolution", d.resolution, low=2))
-    if any(r != v for r, v in zip(resolution, t.vector("resolution", d.resolution),
-                                   strict=True)):
+    values = t.values()
+    resolution = tuple(int(v) for v in values["resolution"])
+    if resolution != values["resolution"]:
         raise t.error("resolution", "must be whole numbers")
     if np.prod(resolution) > MAX_GRID_VOXELS:
         raise t.error("resolution", f"at most {MAX_GRID_VOXELS} voxels")
-    return m.NoiseDensity(
-        seed=t.integer("seed", d.seed, low=0),
-        resolution=resolution,
-        frequency=t.number("frequency", d.frequency, low=0.0, low_open=True, high=1024.0),
-        octaves=t.integer("octaves", d.octaves, low=1),
-        threshold=t.number("threshold", d.threshold, low=0.0, high=1.0, high_open=True),
-    )
+    return m.NoiseDensity(**{**values, "resolution": resolution})
 
 
 def _grid(t: _Table, base_dir: Path) -> m.GridMedium:
-    sigma_a = t.vector("sigma_a", low=0.0)
-    sigma_s = t.vector("sigma_s", low=0.0)
+    sigma_a, sigma_s = t.get("sigma_a"), t.get("sigma_s")
     sigma_t = [a + s for a, s in zip(sigma_a, sigma_s, strict=True)]
     if max(sigma_t) - min(sigma_t) > 1e-12 * max(sigma_t):
         raise t.error("sigma_s", "a grid medium needs grey extinction: sigma_a + sigma_s must "
@@ -309,23 +281,19 @@ def _grid(t: _Table, base_dir: Path) -> m.GridMedium:
     if has_file == has_noise:
         raise t.error("file", "give exactly one density source: file = \"x.npy\" or "
                               "noise = { ... }")
-    file = None
+    file = t.get("file")
     noise = None
-    if has_file:
-        file = t.string("file")
+    if file is not None:
         if not file.lower().endswith(".npy"):
             raise t.error("file", f"must be a .npy file, got {file!r}")
         path = _data_path(t, "file", base_dir, file, "density")
         load_density(path, t.source, t.path("file"))  # checked now, loaded again in prepare
     else:
-        table = t.table("noise")
-        assert table is not None
+        table = t.get("noise")
         noise = _noise(table)
         table.finish()
-    return m.GridMedium(name=t.string("name"), sigma_a=sigma_a, sigma_s=sigma_s, box=box,
-                        g=t.number("g", 0.0, low=-1.0, high=1.0, low_open=True,
-                                   high_open=True),
-                        file=file, noise=noise)
+    return m.GridMedium(name=t.get("name"), sigma_a=sigma_a, sigma_s=sigma_s, box=box,
+                        g=t.get("g"), file=file, noise=noise)
 
 
 def load_density(path: Path, source: str, key: str) -> np.ndarray:
@@ -357,11 +325,11 @@ MEDIUM_TYPES: dict[str, Callable[..., m.Medium]] = {
 
 
 def _diffuse(t: _Table) -> m.Diffuse:
-    return m.Diffuse(albedo=t.vector("albedo", (0.8, 0.8, 0.8), low=0.0, high=1.0))
+    return m.Diffuse(albedo=t.get("albedo"))
 
 
 def _dielectric(t: _Table) -> m.Dielectric:
-    return m.Dielectric(ior=t.number("ior", 1.5, low=0.0, low_open=True))
+    return m.Dielectric(ior=t.get("ior"))
 
 
 MATERIAL_TYPES: dict[str, Callable[[_Table], m.Material]] = {
@@ -373,8 +341,8 @@ MATERIAL_TYPES: dict[str, Callable[[_Table], m.Material]] = {
 
 
 def _quad(t: _Table, base_dir: Path) -> m.Quad:
-    normal = _nonzero(t, "normal", t.vector("normal", (0.0, 1.0, 0.0)))
-    tangent = t.vector("tangent", None) if t.has("tangent") else None
+    normal = _nonzero(t, "normal", t.get("normal"))
+    tangent = t.get("tangent")
     if tangent is not None:
         _nonzero(t, "tangent", tangent)
         cross = (
@@ -384,25 +352,27 @@ def _quad(t: _Table, base_dir: Path) -> m.Quad:
         )
         if math.hypot(*cross) < 1e-6 * math.hypot(*normal) * math.hypot(*tangent):
             raise t.error("tangent", "must not be parallel to normal")
-    size = t.vector("size", size=2, low=0.0)
+    size = t.get("size")
     if min(size) <= 0.0:
         raise t.error("size", "both sides must be > 0")
-    return m.Quad(center=t.vector("center"), normal=normal, size=size, tangent=tangent)
+    return m.Quad(center=t.get("center"), normal=normal, size=size, tangent=tangent)
 
 
 def _sphere(t: _Table, base_dir: Path) -> m.Sphere:
-    return m.Sphere(center=t.vector("center"), radius=t.number("radius", low=0.0, low_open=True))
+    return m.Sphere(center=t.get("center"), radius=t.get("radius"))
 
 
 def _box_shape(t: _Table, base_dir: Path) -> m.BoxShape:
-    lo, hi = t.vector("min"), t.vector("max")
+    lo, hi = t.get("min"), t.get("max")
     if any(a >= b for a, b in zip(lo, hi, strict=True)):
         raise t.error("max", "must be greater than min on every axis")
     return m.BoxShape(min=lo, max=hi)
 
 
 def _data_path(t: _Table, key: str, base_dir: Path, file: str, what: str) -> Path:
-    """A data file named by the scene: inside the scene's folder (links resolved), existing."""
+    """A data file named by the scene: inside the scene's folder (links resolved), existing.
+
+    An absolute path is allowed when it lies inside that folder too."""
     path = base_dir / file
     try:
         inside = path.resolve().is_relative_to(base_dir.resolve())
@@ -418,19 +388,15 @@ def _data_path(t: _Table, key: str, base_dir: Path, file: str, what: str) -> Pat
 
 
 def _mesh(t: _Table, base_dir: Path) -> m.MeshShape:
-    file = t.string("file")
+    file = t.get("file")
     if not file.lower().endswith(MESH_SUFFIXES):
         raise t.error("file", f"must be an OBJ or PLY file, got {file!r}")
     _data_path(t, "file", base_dir, file, "mesh")  # inside the scene folder, and present
-    scale = t.vector("scale", (1.0, 1.0, 1.0))
+    scale = t.get("scale")
     if any(abs(s) < 1e-12 for s in scale):
         raise t.error("scale", "must be non-zero on every axis")
-    return m.MeshShape(
-        file=file,
-        translate=t.vector("translate", (0.0, 0.0, 0.0)),
-        scale=scale,
-        rotate=t.vector("rotate", (0.0, 0.0, 0.0)),
-    )
+    return m.MeshShape(file=file, translate=t.get("translate"), scale=scale,
+                       rotate=t.get("rotate"))
 
 
 GEOMETRY_TYPES: dict[str, Callable[[_Table, Path], m.Geometry]] = {
@@ -442,35 +408,32 @@ GEOMETRY_TYPES: dict[str, Callable[[_Table, Path], m.Geometry]] = {
 
 
 def _typed(t: _Table, registry: Mapping[str, Callable], *args):
-    kind = t.string("type", choices=tuple(registry))
-    return registry[kind](t, *args)
+    return registry[t.typed()](t, *args)
 
 
 def _shape(t: _Table, base_dir: Path) -> m.Shape:
     geometry = _typed(t, GEOMETRY_TYPES, base_dir)
-    material_table = t.table("material", None)
+    material_table = t.get("material")
     material: m.Material = m.Diffuse()
     if material_table is not None:
         material = _typed(material_table, MATERIAL_TYPES)
         material_table.finish()
-    interior = t.string("interior") if t.has("interior") else None
+    interior = t.get("interior")
     if interior is not None and isinstance(geometry, m.Quad):
         raise t.error("interior", "a quad is not closed; only sphere, box and mesh hold media")
     return m.Shape(geometry=geometry, material=material, interior=interior)
 
 
-MAX_ITEMS = {"light": 64, "medium": 64, "shape": 4096}
-
-
 def _list(top: _Table, name: str) -> list[_Table]:
-    value = top.raw(name, [])
+    key = top.keys[name]
+    value = top.raw(name)
     if isinstance(value, Mapping):
         value = [value]  # a single [light] table instead of [[light]]
     if not isinstance(value, list):
         raise top.error(name, f"must be an array of tables ([[{name}]]), got {_kind(value)}")
-    if len(value) > MAX_ITEMS[name]:
-        raise top.error(name, f"at most {MAX_ITEMS[name]} [[{name}]] tables, got {len(value)}")
-    return [_Table(v, f"{name}[{i}]", top.source) for i, v in enumerate(value)]
+    if len(value) > key.high:
+        raise top.error(name, f"at most {key.high} [[{name}]] tables, got {len(value)}")
+    return [_Table(v, f"{name}[{i}]", top.source, key.table) for i, v in enumerate(value)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -480,11 +443,11 @@ def _list(top: _Table, name: str) -> list[_Table]:
 def scene_from_dict(data: Mapping[str, Any], *, source: str = "<dict>",
                     base_dir: str | os.PathLike = ".") -> m.Scene:
     """Build a `Scene` from a plain dict laid out like the TOML file (strictly checked)."""
-    top = _Table(data, "", source)
+    top = _Table(data, "", source, schema.SCENE)
     base = Path(base_dir)
     sections_read = []
     for name, build_section in (("film", _film), ("camera", _camera), ("render", _render)):
-        table = top.table(name, {})
+        table = top.get(name)
         sections_read.append(build_section(table))
         table.finish()
     film, camera, render = sections_read

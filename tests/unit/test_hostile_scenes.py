@@ -341,12 +341,8 @@ def test_missing_optional_key_takes_the_documented_default(path: tuple) -> None:
     _renders_finite(loaded)
 
 
-@pytest.mark.parametrize("path", [
-    pytest.param(p, marks=pytest.mark.xfail(
-        strict=True, reason="the loader names the next key, medium[0].sigma_s, as an unknown "
-                            "key (difflib finds it close to the missing sigma_a before it is "
-                            "read)")) if p == ("medium", 0, "sigma_a") else p
-    for p in KEY_PATHS if p not in DOCUMENTED_DEFAULTS], ids=loader_key)
+@pytest.mark.parametrize("path", [p for p in KEY_PATHS if p not in DOCUMENTED_DEFAULTS],
+                         ids=loader_key)
 def test_missing_required_key_is_a_scene_error_naming_it(path: tuple) -> None:
     err = outcome(lambda: scene_from_dict(_without(path), source="scene.toml"))
     assert isinstance(err, SceneError), "loaded without a required key"
