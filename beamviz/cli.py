@@ -258,6 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="print what a scene contains and what will be simulated")
     info.add_argument("scene", type=_scene, help="scene file or bundled scene name")
     sub.add_parser("scenes", help="list the bundled scenes, one line each")
+    schema = sub.add_parser("schema", help="print the JSON Schema of scene files (for editors)")
+    schema.add_argument("-o", "--output", type=Path, help="write it to this file instead")
     return parser
 
 
@@ -595,13 +597,24 @@ def _scenes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _schema(args: argparse.Namespace) -> int:
+    from beamviz.scene.schema import json_schema_text
+
+    if args.output is None:
+        sys.stdout.write(json_schema_text())
+        return 0
+    _check_output(args.output, "-o")
+    args.output.write_text(json_schema_text(), encoding="utf-8")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
         commands = {"render": _render, "info": _info, "bench": _bench, "view": _view,
                     "compare": _compare, "reference": _reference, "converge": _converge,
-                    "scenes": _scenes}
+                    "scenes": _scenes, "schema": _schema}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)

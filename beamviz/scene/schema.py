@@ -11,6 +11,7 @@ Adding a key is one `Key(...)` line in its table (plus the model field it fills)
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -235,13 +236,15 @@ SCENE = Table((
 # ---------------------------------------------------------------------------------------------
 # JSON Schema (draft-07: what the common TOML editor plugins read)
 
-SCHEMA_ID = "https://beamviz.invalid/scene.schema.json"  # a name, not a download location
-
-
 def json_schema() -> dict[str, Any]:
     """The JSON Schema of a scene file, generated from the declarations above."""
-    return {"$schema": "http://json-schema.org/draft-07/schema#", "$id": SCHEMA_ID,
-            "title": "beamviz scene", **_layout(SCENE)}
+    return {"$schema": "http://json-schema.org/draft-07/schema#", "title": "beamviz scene",
+            **_layout(SCENE)}
+
+
+def json_schema_text() -> str:
+    """`json_schema()` as the text of docs/scene.schema.json."""
+    return json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
 
 
 def _number(key: Key, json_type: str) -> dict[str, Any]:
