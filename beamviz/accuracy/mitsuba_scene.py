@@ -71,6 +71,7 @@ from beamviz.numerics import ISOTROPIC_G  # |g| below it is written as Mitsuba's
 from beamviz.raycast import MISS
 from beamviz.scene import geometry
 from beamviz.scene import model as m
+from beamviz.scene.geometry import look_at_matrix
 from beamviz.scene.prepare import VACUUM, PreparedScene
 
 CONVERTER_VERSION = 1  # bump when the mapping changes, so cached references are re-rendered
@@ -173,19 +174,6 @@ def write_ply(path: Path, triangles: np.ndarray) -> None:
 
 def _matrix(mat: np.ndarray) -> dict[str, Any]:
     return {"__matrix__": np.asarray(mat, float).tolist()}
-
-
-def look_at_matrix(origin, target, up) -> np.ndarray:
-    """Mitsuba's `look_at` (local +z towards the target, +y up, +x = up × forward) as 4×4."""
-    origin = np.asarray(origin, float)
-    forward = np.asarray(target, float) - origin
-    forward /= np.linalg.norm(forward)
-    left = np.cross(np.asarray(up, float), forward)
-    left /= np.linalg.norm(left)
-    new_up = np.cross(forward, left)
-    mat = np.eye(4)
-    mat[:3, 0], mat[:3, 1], mat[:3, 2], mat[:3, 3] = left, new_up, forward, origin
-    return mat
 
 
 def _rgb(value) -> dict[str, Any]:

@@ -30,6 +30,20 @@ def any_perpendicular(n: np.ndarray) -> np.ndarray:
     return np.array([1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]])
 
 
+def look_at_matrix(origin, target, up) -> np.ndarray:
+    """Mitsuba's `look_at` as 4×4: local +z towards the target, +y up, +x = up × forward
+    (the export to Mitsuba and the import from it share it)."""
+    origin = np.asarray(origin, float)
+    forward = np.asarray(target, float) - origin
+    forward /= np.linalg.norm(forward)
+    left = np.cross(np.asarray(up, float), forward)
+    left /= np.linalg.norm(left)
+    new_up = np.cross(forward, left)
+    mat = np.eye(4)
+    mat[:3, 0], mat[:3, 1], mat[:3, 2], mat[:3, 3] = left, new_up, forward, origin
+    return mat
+
+
 def quad_triangles(q: m.Quad) -> np.ndarray:
     n = _unit(q.normal)
     t = any_perpendicular(n) if q.tangent is None else np.asarray(q.tangent, float)
