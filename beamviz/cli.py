@@ -1,4 +1,5 @@
-"""The `beamviz` command: render, view, info, scenes, bench, compare, reference, converge.
+"""The `beamviz` command: render, view, info, scenes, bench, compare, reference, converge,
+schema, import.
 Bad input exits 2 with one line."""
 
 from __future__ import annotations
@@ -260,6 +261,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the bundled scenes, one line each")
     schema = sub.add_parser("schema", help="print the JSON Schema of scene files (for editors)")
     schema.add_argument("-o", "--output", type=Path, help="write it to this file instead")
+    imp = sub.add_parser("import", help="convert a Mitsuba 3 XML scene to a beamviz scene file")
+    imp.add_argument("xml", type=Path, help="Mitsuba 3 scene file")
+    imp.add_argument("-o", "--output", type=Path, required=True, help="scene file (TOML)")
+    imp.add_argument("--lenient", action="store_true",
+                     help="warn about what beamviz cannot simulate and leave it out")
     return parser
 
 
@@ -608,13 +614,24 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import(args: argparse.Namespace) -> int:
+    from beamviz.scene.mitsuba_import import import_scene
+
+    _check_output(args.output, "-o")
+    scene = import_scene(args.xml, args.output, lenient=args.lenient)
+    print(f"{args.output}: {len(scene.lights)} lights, {len(scene.media)} media, "
+          f"{len(scene.shapes)} shapes")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="beamviz: %(message)s")
     args = build_parser().parse_args(argv)
     try:
         commands = {"render": _render, "info": _info, "bench": _bench, "view": _view,
                     "compare": _compare, "reference": _reference, "converge": _converge,
-                    "scenes": _scenes, "schema": _schema}
+                    "scenes": _scenes, "schema": _schema,
+                    "import": _import}
         return commands[args.command](args)
     except BeamvizInputError as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
