@@ -98,16 +98,16 @@ class _Element:
         self.used: set[str] = set()
         self.used_children: list[ET.Element] = []
 
-    def plugin(self, *tags: str) -> ET.Element | None:
-        """The nested plugin of one of `tags`, named or not (None if there is none)."""
+    def plugin(self, *tags: str, name: str) -> ET.Element | None:
+        """The nested plugin of one of `tags`, unnamed or called `name` (None if none)."""
         for child in self.children:
             if child.tag in tags:
                 self.used_children.append(child)
                 return child
-        for name, child in self.props.items():
-            if child.tag in tags:
-                self.used.add(name)
-                return child
+        child = self.props.get(name)
+        if child is not None and child.tag in tags:
+            self.used.add(name)
+            return child
         return None
 
     def error(self, name: str, problem: str) -> SceneError:
@@ -149,12 +149,15 @@ class _Element:
             if default is None:
                 raise self.error(name, "is required")
             return list(default)
-        if node.tag not in ("rgb", "float", "spectrum"):
-            raise self.error(name, f"a <{node.tag}> is not a colour beamviz reads")
-        values = _floats(self, name, self.value(name))
-        if node.tag == "spectrum" and len(values) != 1:
-            raise self.error(name, "a spectrum with wavelengths has no RGB equivalent here; "
-                                   "give an <rgb>")
+        values = (_floats(self, name, self.value(name))
+                  if node.tag in ("rgb", "float", "spectrum") and node.get("value") else [])
+        if not values or (node.tag == "spectrum" and len(values) != 1):
+            # A texture or a spectrum by wavelengths: lenient, the plugin's default colour.
+            self.ctx.unsupported(f"{self.where}.{name}", f"a <{node.tag}> is not a colour "
+                                 "beamviz reads; give an <rgb>")
+            if default is None:
+                raise self.error(name, "is required as an <rgb>")
+            return list(default)
         if len(values) == 1:
             values *= 3
         if len(values) != 3:
@@ -248,7 +251,7 @@ def _point(v) -> list[float]:
 
 
 def _sensor(e: _Element, ctx: _Import) -> None:
-    film = e.plugin("film")
+    film = e.plugin("film", name="film")
     width, height = DEFAULT_FILM
     if film is not None:
         f = _Element(film, f"{e.where}.film", ctx)
@@ -307,7 +310,7 @@ def _emitter(e: _Element, ctx: _Import) -> dict[str, Any]:
 
 
 def _phase(e: _Element, ctx: _Import) -> float:
-    node = e.plugin("phase")
+    node = e.plugin("phase", name="phase")
     if node is None:
         return 0.0
     phase = _Element(node, f"{e.where}.phase", ctx)
@@ -327,7 +330,7 @@ def _medium(e: _Element, ctx: _Import, name: str) -> dict[str, Any]:
     albedo = np.asarray(e.colour("albedo", (0.75, 0.75, 0.75)))
     out: dict[str, Any] = {"name": name, "type": "homogeneous"}
     if e.type == "heterogeneous":
-        volume = e.plugin("volume")
+        volume = e.plugin("volume", name="sigma_t")
         if volume is None:
             raise e.error("sigma_t", "a heterogeneous medium needs a gridvolume sigma_t")
         out.update(type="grid", **_grid(_Element(volume, f"{e.where}.sigma_t", ctx), ctx, name))
@@ -397,7 +400,7 @@ def _bsdf(node: ET.Element, where: str, ctx: _Import, named: dict[str, ET.Elemen
         node = target
     e = _Element(node, where, ctx)
     if e.type == "twosided":  # beamviz's surfaces are two-sided already
-        inner = e.plugin("bsdf", "ref")
+        inner = e.plugin("bsdf", "ref", name="bsdf")
         e.finish("bsdf")  # a second bsdf (another material for the back) is refused here
         if inner is None:
             raise ctx.error(where, "a twosided bsdf needs a bsdf inside")
@@ -487,12 +490,12 @@ SUPPORTED = {
 
 
 def _shape(e: _Element, ctx: _Import, named: dict[str, ET.Element]) -> dict[str, Any] | None:
-    if e.plugin("emitter") is not None:
+    if e.plugin("emitter", name="emitter") is not None:
         ctx.unsupported(e.where, "an area light (beamviz's lights are point, spot and "
                                  "directional)")
         return None
     out = _geometry(e, ctx)
-    bsdf = e.plugin("bsdf", "ref")
+    bsdf = e.plugin("bsdf", "ref", name="bsdf")
     if bsdf is not None:
         material = _bsdf(bsdf, f"{e.where}.bsdf", ctx, named)
         out["material"] = material if material is not None else {"type": "diffuse"}
