@@ -33,13 +33,16 @@ from tests.unit.test_cli_errors import assert_clean_error, run_cli
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / "scenes"
-# A shape-bounded medium and a dielectric, which no bundled scene without a directional light
-# (Mitsuba has no aperture for one) holds.
+# A point light, a thin lens, a shape-bounded medium and a dielectric, which no bundled scene
+# without a directional light (Mitsuba has no aperture for one) holds.
+FOG = tomllib.loads((SCENES / "spotlight_fog.toml").read_text(encoding="utf-8"))
 SMOKE_BALL = with_changes(
-    tomllib.loads((SCENES / "spotlight_fog.toml").read_text(encoding="utf-8")),
-    **{"medium": [*tomllib.loads((SCENES / "spotlight_fog.toml").read_text("utf-8"))["medium"],
-                  {"name": "smoke", "type": "homogeneous", "sigma_a": [0.3, 0.2, 0.1],
-                   "sigma_s": [1.0, 1.5, 2.0], "g": -0.2}],
+    FOG,
+    **{"light": [*FOG["light"], {"type": "point", "position": [0.5, 2.0, 0.5],
+                                 "power": [3.0, 2.0, 1.0]}],
+       "medium": [*FOG["medium"], {"name": "smoke", "type": "homogeneous",
+                                   "sigma_a": [0.3, 0.2, 0.1], "sigma_s": [1.0, 1.5, 2.0],
+                                   "g": -0.2}],
        "shape.1.interior": "smoke", "shape.1.material": {"type": "dielectric", "ior": 1.33},
        "camera.lens_radius": 0.05, "camera.focus_distance": 3.5})
 
