@@ -135,9 +135,12 @@ class _Element:
             self.used.add(name)
             return default
         try:
-            return float(self.value(name))
+            value = float(self.value(name))
         except ValueError:
             raise self.error(name, f"must be a number, got {self.value(name)!r}") from None
+        if not math.isfinite(value):
+            raise self.error(name, f"must be finite, got {value}")
+        return value
 
     def string(self, name: str, default: str) -> str:
         return self.value(name) if self.has(name) else default
@@ -189,9 +192,12 @@ class _Element:
 
 def _floats(element: _Element, name: str, text: str) -> list[float]:
     try:
-        return [float(v) for v in re.split(r"[,\s]+", text.strip()) if v]
+        values = [float(v) for v in re.split(r"[,\s]+", text.strip()) if v]
     except ValueError:
         raise element.error(name, f"expected numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise element.error(name, f"numbers must be finite, got {text!r}")
+    return values
 
 
 def _xyz(element: _Element, name: str, node: ET.Element, default: float) -> list[float]:
@@ -201,7 +207,7 @@ def _xyz(element: _Element, name: str, node: ET.Element, default: float) -> list
         if len(values) != 3:
             raise element.error(name, f"needs 3 numbers, got {len(values)}")
         return values
-    return [float(node.get(axis, default)) for axis in "xyz"]
+    return _floats(element, name, ",".join(node.get(axis, str(default)) for axis in "xyz"))
 
 
 def _transform(element: _Element, name: str, node: ET.Element) -> np.ndarray:
@@ -216,6 +222,8 @@ def _transform(element: _Element, name: str, node: ET.Element) -> np.ndarray:
                 mat[:3, :3] = np.diag(_xyz(element, name, step, 1.0))
             elif step.tag == "rotate":
                 axis = np.asarray(_xyz(element, name, step, 0.0))
+                if not np.linalg.norm(axis) > 0:
+                    raise element.error(name, "a rotation needs a non-zero axis")
                 angle = math.radians(float(step.get("angle", 0.0)))
                 mat[:3, :3] = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
             elif step.tag == "matrix":
@@ -391,8 +399,10 @@ def _axis_aligned_box(e: _Element, to_world: np.ndarray, unit: tuple[float, floa
 # BSDFs, shapes
 
 
-def _bsdf(node: ET.Element, where: str, ctx: _Import, named: dict[str, ET.Element]
-          ) -> dict[str, Any] | None:
+def _bsdf(node: ET.Element, where: str, ctx: _Import, named: dict[str, ET.Element],
+          depth: int = 0) -> dict[str, Any] | None:
+    if depth > 2:
+        raise ctx.error(where, "bsdfs nested or referenced more than twice deep")
     if node.tag == "ref":
         target = named.get(node.get("id", ""))
         if target is None:
@@ -404,7 +414,7 @@ def _bsdf(node: ET.Element, where: str, ctx: _Import, named: dict[str, ET.Elemen
         e.finish("bsdf")  # a second bsdf (another material for the back) is refused here
         if inner is None:
             raise ctx.error(where, "a twosided bsdf needs a bsdf inside")
-        return _bsdf(inner, where, ctx, named)
+        return _bsdf(inner, where, ctx, named, depth + 1)
     if e.type == "diffuse":
         out = {"type": "diffuse", "albedo": e.colour("reflectance", (0.5, 0.5, 0.5))}
     elif e.type == "conductor":
