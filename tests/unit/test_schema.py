@@ -114,9 +114,6 @@ def test_a_single_table_is_an_array_of_one() -> None:
 @pytest.mark.parametrize(("changes", "key", "known"), [
     ({"camera.zoom": 1}, "camera.zoom",
      "focus_distance, fov, lens_radius, look_at, position, up"),
-    ({"render.sead": 1}, "render.sead",
-     "alpha, beams_per_pass, dsm_resolution, dsm_slices, jitter, kernel, max_bounces, passes, "
-     "radius, seed, surface_alpha, surface_radius"),
     ({"shape[0].thickness": 1}, "shape[0].thickness",
      "center, interior, material, normal, size, tangent, type"),
     ({"shape[1].material.roughness": 1}, "shape[1].material.roughness", "albedo, type"),
@@ -128,6 +125,14 @@ def test_known_keys_hint_lists_every_key_of_the_table(changes: dict[str, Any], k
         scene_from_dict(_edited(changes))
     assert err.value.key == key
     assert err.value.problem == f"unknown key (known keys here: {known})"
+
+
+def test_known_keys_hint_names_optional_render_keys() -> None:
+    # A subset: [render] gains keys more often than the tables above.
+    with pytest.raises(SceneError) as err:
+        scene_from_dict(_edited({"render.sead": 1}))
+    known = set(err.value.problem.split("known keys here: ")[1].rstrip(")").split(", "))
+    assert {"seed", "surface_radius", "surface_alpha", "dsm_slices", "jitter"} <= known
 
 
 @pytest.mark.parametrize(("variants", "registry"), [
