@@ -85,7 +85,7 @@ class _Element:
     unsupported, like unknown keys in a scene file)."""
 
     def __init__(self, node: ET.Element, where: str, ctx: _Import) -> None:
-        self.node, self.where, self.ctx = node, where, ctx
+        self.where, self.ctx = where, ctx
         self.type = node.get("type", "")
         self.props: dict[str, ET.Element] = {}
         self.children: list[ET.Element] = []  # nested plugins (or <ref id>) without a name
@@ -116,9 +116,9 @@ class _Element:
     def has(self, name: str) -> bool:
         return name in self.props
 
-    def get(self, name: str, default: Any = None) -> ET.Element | None:
+    def get(self, name: str) -> ET.Element | None:
         self.used.add(name)
-        return self.props.get(name, default)
+        return self.props.get(name)
 
     def value(self, name: str) -> str:
         node = self.get(name)
