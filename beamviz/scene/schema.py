@@ -40,7 +40,7 @@ class Key:
     kind : NUMBER, INTEGER, BOOLEAN, STRING, VEC2, VEC3, TABLE or TABLES.
     default : the value when the key is absent; REQUIRED, or None for "absent means unset".
     low, high : inclusive bounds (exclusive with low_open / high_open); on a vector each
-        component; on TABLES the most entries.
+        component; on TABLES the fewest and most entries.
     choices : the strings a STRING may take.
     table : the layout of a TABLE or of each entry of TABLES.
     unit : appended to a bound in error messages ("pixels").
@@ -227,7 +227,8 @@ SCENE = Table((
     Key("film", TABLE, "image size", {}, table=FILM),
     Key("camera", TABLE, "the camera", {}, table=CAMERA),
     Key("render", TABLE, "progressive photon beam settings", {}, table=RENDER),
-    Key("light", TABLES, "light sources (at least one)", [], high=64, table=LIGHT),
+    # The loader reports a scene without lights with its own message (no light: add one).
+    Key("light", TABLES, "light sources (at least one)", [], low=1, high=64, table=LIGHT),
     Key("medium", TABLES, "participating media", [], high=64, table=MEDIUM),
     Key("shape", TABLES, "surfaces", [], high=4096, table=SHAPE),
 ), "a beamviz scene")
@@ -273,7 +274,8 @@ def _value(key: Key) -> dict[str, Any]:
     if key.kind == TABLE:
         return _layout(key.table)
     one = _layout(key.table)
-    array = {"type": "array", "items": one, "maxItems": int(key.high or 0)}
+    array = {"type": "array", "items": one, "minItems": int(key.low or 0),
+             "maxItems": int(key.high or 0)}
     return {"anyOf": [array, one]}  # a single [light] table is an array of one
 
 
@@ -287,7 +289,8 @@ def _key(key: Key) -> dict[str, Any]:
 def _object(keys: dict[str, Key], doc: str) -> dict[str, Any]:
     return {"type": "object", "description": doc,
             "properties": {name: _key(k) for name, k in keys.items()},
-            "required": [name for name, k in keys.items() if k.default is REQUIRED],
+            "required": [name for name, k in keys.items()
+                         if k.default is REQUIRED or (k.kind == TABLES and k.low)],
             "additionalProperties": False}
 
 

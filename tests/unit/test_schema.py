@@ -73,6 +73,7 @@ REFUSED = [
     ({"shape[1].material.ior": 1.5}, "shape[1].material.ior"),  # dielectric key on diffuse
     ({"shape[1].material.type": "glass"}, "shape[1].material.type"),
     ({"sky": {}}, "sky"),
+    ({"light": []}, "light"),
 ]
 ACCEPTED = [
     {"shape[1].material.albedo": 0.5},
