@@ -212,6 +212,14 @@ def _xyz(element: _Element, name: str, node: ET.Element, default: float) -> list
 
 def _transform(element: _Element, name: str, node: ET.Element) -> np.ndarray:
     """The 4×4 matrix of a <transform>: each step is applied after the ones before it."""
+    try:
+        with np.errstate(all="raise"):  # a degenerate lookat or an overflow: the file's error
+            return _steps(element, name, node)
+    except FloatingPointError as err:
+        raise element.error(name, f"is degenerate or not finite ({err})") from None
+
+
+def _steps(element: _Element, name: str, node: ET.Element) -> np.ndarray:
     out = np.eye(4)
     for step in node:
         mat = np.eye(4)
@@ -238,7 +246,7 @@ def _transform(element: _Element, name: str, node: ET.Element) -> np.ndarray:
                     (("origin", "0,0,0"), ("target", "0,0,1"), ("up", "0,1,0"))))
             else:
                 raise element.error(name, f"<{step.tag}> is not a transform step")
-        except (ValueError, ZeroDivisionError) as err:
+        except (ValueError, ZeroDivisionError, FloatingPointError) as err:
             raise element.error(name, f"bad <{step.tag}>: {err}") from None
         out = mat @ out
     if not np.all(np.isfinite(out)):
@@ -247,7 +255,9 @@ def _transform(element: _Element, name: str, node: ET.Element) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> list[float]:
-    return [float(c) for c in v / np.linalg.norm(v)]
+    """`v` normalised; a zero vector stays zero, for the loader to refuse by its key."""
+    length = float(np.linalg.norm(v))
+    return [float(c) / length if length > 0 else float(c) for c in v]
 
 
 def _point(v) -> list[float]:

@@ -11,6 +11,7 @@ unsupported element is one error line naming it, or a warning with --lenient.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import tomllib
 from dataclasses import replace
@@ -270,3 +271,36 @@ def test_cli_refuses_with_one_line_and_writes_nothing(tmp_path: Path) -> None:
         f"beamviz: {xml}: emitter[1]: <emitter type=\"envmap\"> is not supported; beamviz "
         "imports point, spot, directional; skipped"]
     assert len(load_scene(out / "scene.toml").lights) == 1
+
+
+HOSTILE_VALUES = ["nan", "inf", "-1", "0", "", "abc", "1e400", "0, 0, 0", "1, 2", "none",
+                  "$missing", "-1e308, 1e308, 0"]
+
+
+def test_hostile_attributes_are_scene_errors(tmp_path: Path) -> None:
+    """Every attribute of a hand-written scene replaced by hostile values, one at a time:
+    the import succeeds or raises SceneError, never anything else (with numpy raising on
+    floating-point errors, as in every test)."""
+    source = xml_scene(tmp_path, POINT + """
+<emitter type="directional"><vector name="direction" value="0, -1, 0"/>
+  <rgb name="irradiance" value="1"/></emitter>
+<medium type="homogeneous" id="fog"><rgb name="sigma_t" value="1"/><float name="scale" value="2"/>
+  <phase type="hg"><float name="g" value="0.4"/></phase></medium>
+<shape type="cube"><bsdf type="null"/><ref name="interior" id="fog"/><transform name="to_world">
+  <scale value="2"/><rotate y="1" angle="0"/><translate y="1"/></transform></shape>
+<shape type="rectangle"><transform name="to_world"><matrix value="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1"/>
+  </transform><bsdf type="twosided"><bsdf type="dielectric"><float name="int_ior" value="1.4"/>
+  </bsdf></bsdf></shape>""").read_text(encoding="utf-8")
+    attributes = [(mt.start(1), mt.end(1)) for mt in re.finditer(r'="([^"]*)"', source)]
+    outcomes = {"loaded": 0, "refused": 0}
+    for k, (start, end) in enumerate(attributes):
+        value = HOSTILE_VALUES[k % len(HOSTILE_VALUES)]
+        xml = tmp_path / "hostile.xml"
+        xml.write_text(source[:start] + value + source[end:], encoding="utf-8")
+        try:
+            import_scene(xml, tmp_path / "out.toml", warn=lambda line: None)
+            outcomes["loaded"] += 1
+        except SceneError as err:
+            assert "\n" not in str(err)
+            outcomes["refused"] += 1
+    assert outcomes["refused"] > 0 and sum(outcomes.values()) == len(attributes)
