@@ -2,7 +2,9 @@
 
 Every key is checked: unknown keys, wrong types, out-of-range values and combinations that
 make no sense raise `SceneError` naming the file, the key path (``medium[0].sigma_s``) and what
-to change. Nothing is derived here; see `prepare`.
+to change. Each key's kind, default and range come from its declaration in `schema` (which
+also gives the JSON Schema); the checks across keys live here. Nothing is derived here; see
+`prepare`.
 """
 
 from __future__ import annotations
