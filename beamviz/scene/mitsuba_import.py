@@ -371,7 +371,9 @@ def _grid(v: _Element, ctx: _Import, name: str) -> dict[str, Any]:
         raise v.error("filename", "is required (beamviz reads the grid from a .vol file)")
     density = read_vol(ctx.xml_dir / file, ctx.source, f"{v.where}.filename")
     box = _axis_aligned_box(v, v.transform(), (0.0, 1.0))
-    npy = f"{Path(file).stem}.npy"
+    npy, k = f"{Path(file).stem}.npy", 1
+    while npy in ctx.grids and not np.array_equal(ctx.grids[npy], density):  # a.vol, sub/a.vol
+        npy, k = f"{Path(file).stem}_{k}.npy", k + 1
     ctx.grids[npy] = density
     v.finish("volume")
     return {"file": npy, "box": box}
