@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs everything beamviz needs on a fresh Debian/Ubuntu machine: the Mesa OpenGL stack
 # (llvmpipe through EGL works without a GPU), Xvfb for the windowed viewer and its tests, and
-# the Python package itself. `--test` also installs the test and reference-renderer extras.
+# the Python package itself. `--test` also installs the test extra (which holds Ray, so the
+# cluster tests run) and the reference-renderer extra.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sudo_cmd=""
