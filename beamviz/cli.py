@@ -169,6 +169,14 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--roi", metavar="x0,y0,x1,y1|medium",
                         help="with --reference: also the error over this region")
     _add_quiet_flag(render)
+    render.add_argument("--workers", type=_positive_int, metavar="N",
+                        help="spread the passes over N Ray workers: a local Ray cluster, or "
+                             "with --cluster N workers on it (the cluster extra; "
+                             "docs/cluster.md)")
+    render.add_argument("--cluster", metavar="ADDRESS",
+                        help="spread the passes over the workers of a running Ray cluster: "
+                             "auto, ray://host:10001, ... (default: one worker per GPU, or "
+                             "per node)")
 
     view = sub.add_parser("view", help=f"open the interactive viewer (glfw window; "
                                        f"{LOCAL_ONLY})")
@@ -349,10 +357,14 @@ def _render(args: argparse.Namespace) -> int:
     from beamviz.accuracy.live import LiveError
     from beamviz.budget import check_memory
     from beamviz.checkpoint import Checkpoint, scene_hash
+    from beamviz.cluster import NoWorkersLeftError, require_ray
     from beamviz.progress import progress_bar
     from beamviz.render import Renderer
     from beamviz.scene.prepare import prepare
 
+    distributed = args.workers is not None or args.cluster is not None
+    if distributed:
+        require_ray("--cluster" if args.cluster is not None else "--workers")  # before any work
     if args.output.suffix.lower() != ".exr":
         raise BeamvizInputError(f"-o {args.output}: the output must end in .exr")
     if args.roi is not None and args.reference is None:
@@ -378,7 +390,8 @@ def _render(args: argparse.Namespace) -> int:
     prepare_s = time.perf_counter() - t0
     live = None if args.reference is None else LiveError.open(args.reference, args.roi,
                                                                prepared)
-    renderer = Renderer(prepared, _make_backend(args.backend, prepared, args.estimator))
+    renderer = (_start_cluster(args, scene, prepared) if distributed
+                else Renderer(prepared, _make_backend(args.backend, prepared, args.estimator)))
     if resume is not None:
         renderer.average.restore(resume.total, resume.passes)
         renderer.last_radius = resume.radius
@@ -408,24 +421,45 @@ def _render(args: argparse.Namespace) -> int:
         return stop.signal is None
 
     t1 = time.perf_counter()
+    failure = None
     try:
         renderer.run(passes, time_budget=args.time_budget, on_pass=on_pass)
     except KeyboardInterrupt:
         stop.signal = signal.SIGINT  # the pass in flight is dropped; the average is intact
+    except NoWorkersLeftError as err:  # the passes merged before the last worker went are kept
+        failure = err
     finally:
         stop.passes_over = True  # a further Ctrl-C must not break the writes below
         bar.close()
     try:
         return _finish_render(args, scene, renderer, stop, prepare_s,
-                              time.perf_counter() - t1, save_checkpoint, live, record)
+                              time.perf_counter() - t1, save_checkpoint, live, record,
+                              failure)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
 
 
+def _start_cluster(args: argparse.Namespace, scene: m.Scene, prepared):
+    """The Ray workers of `--workers` / `--cluster`, each with its own backend."""
+    from beamviz.cluster import ClusterRender, NoWorkersLeftError
+    from beamviz.estimators.registry import check_supported
+
+    try:
+        check_supported(args.estimator, prepared.media, args.backend)
+    except ValueError as err:
+        raise BeamvizInputError(f"--estimator {args.estimator}: {err}") from None
+    try:
+        return ClusterRender(scene, prepared, backend=args.backend, estimator=args.estimator,
+                             workers=args.workers, address=args.cluster)
+    except NoWorkersLeftError as err:
+        raise BackendUnavailableError(str(err)) from None
+
+
 def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
-                   save_checkpoint, live, record) -> int:
-    """Write the outputs and print the summary of a render that has stopped."""
+                   save_checkpoint, live, record, failure: Exception | None = None) -> int:
+    """Write the outputs and print the summary of a render that has stopped (`failure`: why
+    it could not go on, an error once the outputs are written)."""
     from beamviz.output.exr import write_exr
     from beamviz.output.metadata import image_metadata
     from beamviz.output.png import write_png
@@ -433,7 +467,8 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
     interrupted = stop.signal is not None
     done = renderer.average.passes
     meta = image_metadata(renderer.prepared, passes=done, backend=renderer.backend.name,
-                          estimator=args.estimator, complete=not interrupted)
+                          estimator=args.estimator,
+                          complete=not interrupted and failure is None)
     if done:
         save_checkpoint()
         write_exr(args.output, renderer.image, meta)
@@ -461,6 +496,10 @@ def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
     print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
     print("beamviz: simulated:\n" + "\n".join(
         f"  {line}" for line in renderer.plan.describe().splitlines()), file=sys.stderr)
+    if failure is not None:
+        held = f"{args.output} holds {done} passes" if done else "nothing written"
+        print(f"beamviz: error: {failure}; {held}", file=sys.stderr)
+        return EXIT_NO_BACKEND
     if interrupted:
         print(f"beamviz: interrupted; {args.output} holds {done} passes", file=sys.stderr)
         return stop.exit_code

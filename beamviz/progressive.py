@@ -51,9 +51,10 @@ class RunningAverage:
         # (a signal handler runs between bytecodes) never sees one updated without the other.
         self._state = (np.zeros(shape, np.float64), 0)
 
-    def add(self, image: np.ndarray) -> None:
-        total, passes = self._state
-        self._state = (total + image, passes + 1)
+    def add(self, image: np.ndarray, passes: int = 1) -> None:
+        """Add one pass image, or (`passes` > 1) the sum of that many pass images."""
+        total, count = self._state
+        self._state = (total + image, count + passes)
 
     def restore(self, total: np.ndarray, passes: int) -> None:
         """Continue from a saved sum of `passes` pass images (a checkpoint)."""
