@@ -21,3 +21,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--regenerate-goldens", action="store_true",
                      help="rewrite tests/golden/*.exr from the current renderer "
                           "(only on the reference driver, Mesa llvmpipe)")
+
+
+@pytest.fixture(scope="session")
+def ray_session():
+    """One local Ray instance for every cluster test (its start-up costs seconds), with a
+    small object store: the tests move a few small images."""
+    ray = pytest.importorskip("ray")
+    ray.init(address="local", num_cpus=3, object_store_memory=100 * 2**20,
+             include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
