@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -24,7 +25,7 @@ from beamviz.resources import find_scene
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
-from tests.unit.test_interrupt import CPU_FILM, ENDLESS, finish, start_render, wait_for
+from tests.unit.test_interrupt import CPU_FILM, ENDLESS, finish, wait_for
 
 SEED = 5
 
@@ -142,11 +143,15 @@ def test_no_worker_left_is_one_line_and_keeps_the_merged_passes(
 def test_ctrl_c_keeps_the_passes_and_resumes_on_another_worker_count(
         ray_session, tmp_path: Path, capsys) -> None:
     exr, ck = tmp_path / "stopped.exr", tmp_path / "stopped.ck.npz"
-    proc = start_render(*render_args(exr, "--passes", ENDLESS, "--checkpoint", str(ck),
-                                     "--checkpoint-every", "2", "--workers", "2")[1:],
-                        cwd=tmp_path)
+    args = render_args(exr, "--passes", ENDLESS, "--checkpoint", str(ck),
+                       "--checkpoint-every", "2", "--workers", "2")
+    # In a session of its own, so that the SIGINT goes to the whole process group, Ray's
+    # processes included, as a terminal's Ctrl-C does.
+    proc = subprocess.Popen([sys.executable, "-m", "beamviz.cli", *args], cwd=tmp_path,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, encoding="utf-8")
     wait_for(ck, proc)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     rc, err = finish(proc)
     assert rc == 130, err
     assert "Traceback" not in err, err
