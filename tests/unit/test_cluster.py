@@ -184,3 +184,11 @@ def test_without_ray_the_flags_exit_2_naming_the_extra(
     assert err == (f"beamviz: error: {flag[0]}: needs Ray, which is not installed "
                    "(pip install 'beamviz[cluster]')\n")
     assert not out.exists()
+
+
+def test_help_says_which_commands_stay_local() -> None:
+    commands = cli.build_parser()._subparsers._group_actions[0]
+    listed = {action.dest: action.help for action in commands._choices_actions}
+    for name in ("view", "converge", "reference"):
+        assert cli.LOCAL_ONLY in listed[name], name
+    assert "--workers" in commands.choices["render"].format_help()
