@@ -4,7 +4,10 @@ A checkpoint holds the float64 running sum, the number of passes it holds, the r
 last pass and a hash of everything that determines the passes (the scene with its settings,
 mesh file contents, the backend). Each pass draws from its own random stream (seed, pass
 index), so the pass index is the whole RNG position and a resumed render equals an
-uninterrupted one. Files are written atomically and read without pickle.
+uninterrupted one. A render spread over workers can also have finished ranges of passes
+beyond the first missing one; the checkpoint keeps their sums apart ("ahead"), so that a
+resume on workers renders only the gap, and a resume in one process (which reads the sum of
+passes 1..k alone) renders them again. Files are written atomically and read without pickle.
 """
 
 from __future__ import annotations
@@ -42,17 +45,34 @@ def scene_hash(scene: m.Scene, backend: str) -> str:
 
 
 @dataclass(frozen=True)
+class AheadRange:
+    """Passes first..last, finished while an earlier pass was not."""
+
+    first: int
+    last: int
+    total: np.ndarray  # (H, W, 3) float64 sum of their pass images
+    radius: float  # the beam radius of pass `last`
+
+
+@dataclass(frozen=True)
 class Checkpoint:
-    total: np.ndarray  # (H, W, 3) float64 sum of the pass images
+    total: np.ndarray  # (H, W, 3) float64 sum of the pass images 1..passes
     passes: int
     radius: float
     scene_hash: str
+    ahead: tuple[AheadRange, ...] = ()  # sorted, disjoint, all beyond pass `passes` + 1
 
     def save(self, path: str | os.PathLike) -> None:
         def write(temp: str) -> None:
+            shape = (0, *self.total.shape)
             with open(temp, "wb") as f:
                 np.savez(f, total=self.total, passes=self.passes, radius=self.radius,
-                         scene_hash=self.scene_hash, version=FORMAT_VERSION)
+                         scene_hash=self.scene_hash, version=FORMAT_VERSION,
+                         ahead_spans=np.array([(r.first, r.last) for r in self.ahead],
+                                              np.int64).reshape(-1, 2),
+                         ahead_totals=np.array([r.total for r in self.ahead],
+                                               np.float64).reshape(-1, *shape[1:]),
+                         ahead_radii=np.array([r.radius for r in self.ahead], np.float64))
 
         write_atomically(path, write)
 
@@ -70,6 +90,9 @@ class Checkpoint:
             try:
                 fields = {k: z[k] for k in ("version", "total", "passes", "radius",
                                             "scene_hash")}
+                # Absent from the checkpoints of one process written before workers existed.
+                spans, totals, radii = (z[k] if k in z.files else None for k in
+                                        ("ahead_spans", "ahead_totals", "ahead_radii"))
             except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
                 raise BeamvizInputError(f"{path}: damaged checkpoint ({err})") from None
         scalars = ("version", "passes", "radius", "scene_hash")
@@ -77,9 +100,12 @@ class Checkpoint:
             raise BeamvizInputError(f"{path}: damaged checkpoint (fields of the wrong shape)")
         try:
             version = int(fields["version"])
+            ahead = () if spans is None else tuple(
+                AheadRange(int(a), int(b), np.array(t, np.float64), float(r))
+                for (a, b), t, r in zip(spans, totals, radii, strict=True))
             checkpoint = Checkpoint(np.array(fields["total"], np.float64),
                                     int(fields["passes"]), float(fields["radius"]),
-                                    str(fields["scene_hash"]))
+                                    str(fields["scene_hash"]), ahead)
         except (TypeError, ValueError) as err:
             raise BeamvizInputError(f"{path}: damaged checkpoint ({err})") from None
         if version != FORMAT_VERSION:
@@ -98,3 +124,11 @@ class Checkpoint:
         if not 1 <= self.passes <= 2**40 or not (np.isfinite(self.radius) and self.radius > 0):
             raise BeamvizInputError(f"{path}: damaged checkpoint (passes {self.passes}, "
                                     f"radius {self.radius})")
+        lowest = self.passes + 2  # beyond the first missing pass
+        for r in self.ahead:
+            if not (lowest <= r.first <= r.last <= 2**40 and r.total.shape == shape
+                    and np.all(np.isfinite(r.total)) and np.isfinite(r.radius)
+                    and r.radius > 0):
+                raise BeamvizInputError(f"{path}: damaged checkpoint (passes {r.first}-"
+                                        f"{r.last} kept ahead)")
+            lowest = r.last + 1

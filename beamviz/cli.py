@@ -395,12 +395,15 @@ def _render(args: argparse.Namespace) -> int:
     if resume is not None:
         renderer.average.restore(resume.total, resume.passes)
         renderer.last_radius = resume.radius
+        if distributed:  # one process renders the passes kept ahead again instead
+            renderer.restore_ahead(resume.ahead)
     passes = scene.render.passes
 
     def save_checkpoint() -> None:
         if args.checkpoint is not None and renderer.average.passes:
             Checkpoint(renderer.average.sum, renderer.average.passes, renderer.last_radius,
-                       fingerprint).save(args.checkpoint)
+                       fingerprint, renderer.ahead if distributed else ()
+                       ).save(args.checkpoint)
 
     stop = _StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}

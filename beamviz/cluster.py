@@ -8,7 +8,9 @@ the range sums in pass order in float64, so the image is the one a single proces
 with the same seed and passes (to the last bits of the float64 sum's rounding).
 
 Ranges are handed out lowest first. A range whose worker dies goes back to the queue and runs
-elsewhere; the passes merged so far stay merged. Ray is the optional `cluster` extra.
+elsewhere; the passes merged so far stay merged. Ranges that finish beyond a missing pass wait
+for it, and when the render stops first they go to the checkpoint apart from the image
+("ahead"), which holds passes 1..k as one process's does. Ray is the optional `cluster` extra.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from beamviz.checkpoint import AheadRange
 from beamviz.errors import BeamvizInputError
 from beamviz.plan import plan_for
 from beamviz.progressive import RunningAverage, radius_at
@@ -117,6 +120,16 @@ class _RemoteBackend:
     stage_seconds: dict[str, float] | None = None
 
 
+def _missing_ranges(first: int, last: int, size: int,
+                    done: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Passes first..last outside the sorted, disjoint spans `done` (all beyond `first`), cut
+    into ranges of at most `size` passes, lowest first."""
+    starts = [first, *(b + 1 for _, b in done)]
+    ends = [*(a - 1 for a, _ in done), last]
+    return [(a, min(a + size - 1, end)) for start, end in zip(starts, ends, strict=True)
+            for a in range(start, end + 1, size)]
+
+
 def _one_line(err: BaseException) -> str:
     cause = getattr(err, "cause", None)  # RayTaskError wraps the worker's own exception
     text = str(cause if isinstance(cause, BaseException) else err).strip()
@@ -208,6 +221,16 @@ class ClusterRender:
     def image(self) -> np.ndarray:
         return self.average.mean
 
+    @property
+    def ahead(self) -> tuple[AheadRange, ...]:
+        """The ranges finished beyond the first missing pass (for the checkpoint)."""
+        return tuple(AheadRange(r.first, r.last, r.total, r.radius) for r in self._pending)
+
+    def restore_ahead(self, ahead: Sequence[AheadRange]) -> None:
+        """Take back the ranges a checkpoint kept ahead of its passes 1..k; they are not
+        rendered again."""
+        self._pending = [RangeSum(r.first, r.last, r.total, {}, r.radius, 0.0) for r in ahead]
+
     def run(self, passes: int, *, time_budget: float | None = None,
             on_pass: Callable[[int], bool | None] | None = None) -> int:
         """Render passes up to `passes` (after those already merged) on the workers; stop
@@ -220,7 +243,8 @@ class ClusterRender:
         first = self.average.passes + 1
         size = self.range_passes or max(1, min(
             MAX_RANGE_PASSES, -(-(passes - first + 1) // (RANGES_PER_WORKER * len(self.workers)))))
-        queue = [(a, min(a + size - 1, passes)) for a in range(first, passes + 1, size)]
+        self._pending = [r for r in self._pending if r.last <= passes]
+        queue = _missing_ranges(first, passes, size, [(r.first, r.last) for r in self._pending])
         idle = list(range(len(self.workers)))
         alive = set(idle)
         in_flight: dict = {}  # object ref -> (worker slot, range)
@@ -256,7 +280,11 @@ class ClusterRender:
                     raise NoWorkersLeftError(
                         f"no worker left; passes {queue[0][0]}-{queue[-1][1]} were not rendered")
         finally:
-            self._drop_out_of_order()
+            if self._pending:
+                log.warning("passes %s finished beyond the missing pass %d: the checkpoint "
+                            "keeps them, the image holds passes 1-%d",
+                            ", ".join(f"{r.first}-{r.last}" for r in self._pending),
+                            self.average.passes + 1, self.average.passes)
         return self.average.passes
 
     def _merge(self, result: RangeSum, on_pass) -> bool:
@@ -275,15 +303,6 @@ class ClusterRender:
                 if on_pass is not None and on_pass(i) is False:
                     go_on = False
         return go_on
-
-    def _drop_out_of_order(self) -> None:
-        """Ranges finished beyond a gap (a hard stop, or no worker left) are dropped with a
-        warning: the merged image and its checkpoint hold passes 1..k, as one process's do."""
-        if self._pending:
-            spans = ", ".join(f"{r.first}-{r.last}" for r in self._pending)
-            log.warning("passes %s finished after a gap at pass %d and are not kept", spans,
-                        self.average.passes + 1)
-            self._pending.clear()
 
     def close(self) -> None:
         for handle in self.workers:

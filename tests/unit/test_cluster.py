@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from beamviz import cli
-from beamviz.checkpoint import Checkpoint
+from beamviz.checkpoint import AheadRange, Checkpoint, scene_hash
 from beamviz.output.exr import read_exr
 from beamviz.render import Renderer, make_backend
 from beamviz.resources import find_scene
@@ -170,6 +170,32 @@ def test_ctrl_c_keeps_the_passes_and_resumes_on_another_worker_count(
     (a, meta_a), (b, meta_b) = read_exr(resumed), read_exr(straight)
     assert meta_a == meta_b and (meta_a["passes"], meta_a["complete"]) == (total, "yes")
     assert np.array_equal(a, b), float(np.abs(a - b).max())
+
+
+def test_passes_kept_ahead_of_a_gap_are_resumed_not_rendered_again(
+        ray_session, tmp_path: Path, capsys) -> None:
+    from beamviz.cluster import PassRangeWorker
+
+    # A checkpoint as a stop leaves it when pass 3 was lost: passes 1-2 merged, 5-6 ahead.
+    scene = tiny_scene()
+    worker = PassRangeWorker(scene, "cpu", "bb1d")  # in this process: the sums alone
+    head, ahead = worker.render_range(1, 2), worker.render_range(5, 6)
+    ck = tmp_path / "gap.ck.npz"
+    Checkpoint(head.total, 2, head.radius, scene_hash(scene, "cpu"),
+               (AheadRange(5, 6, ahead.total, ahead.radius),)).save(ck)
+    assert Checkpoint.load(ck).ahead[0].first == 5
+
+    straight = tmp_path / "straight.exr"
+    assert cli.main(render_args(straight, "--passes", "8")) == 0
+    for name, flags in (("workers", ["--workers", "2"]), ("one", [])):
+        capsys.readouterr()
+        out = tmp_path / f"{name}.exr"
+        assert cli.main(render_args(out, "--passes", "8", "--resume", str(ck), *flags)) == 0
+        err = capsys.readouterr().err
+        # Workers render passes 3-4 and 7-8; one process reads 1-2 alone and renders 3-8.
+        rendered = 4 if flags else 6
+        assert f"({rendered * 500} light paths)" in err, err
+        assert np.array_equal(read_exr(out)[0], read_exr(straight)[0]), name
 
 
 @pytest.mark.parametrize("flag", [["--workers", "2"], ["--cluster", "auto"]],
