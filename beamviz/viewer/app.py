@@ -10,7 +10,9 @@ It owns the schedule, not the passes. Per loop iteration, on the main thread:
 3. take the next shot pass, if one is ready, and evaluate it with `GpuBackend.render_pass`
    with `Renderer.radius(i)` and `pass_jitter(prepared, i)`, then add it to
    `Renderer.average` (`Renderer.accumulate`, the half of `Renderer.run_pass` after the shoot);
-4. draw the average (viewer/display.py) and the overlay (viewer/overlay.py), swap.
+4. draw the average (viewer/display.py) and the overlay (viewer/overlay.py), swap;
+5. between passes, look at the scene file (viewer/scene_watch.py): an edit that loads
+   restarts the progression on it, a broken one leaves its error in the overlay.
 
 So the image after N passes of a camera is the headless `Renderer(...).run(N)` image of that
 camera; only who runs the shooter and when differs.
@@ -32,7 +34,7 @@ from beamviz.gpu.context import GpuUnavailable
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.output.exr import write_exr
 from beamviz.output.metadata import image_metadata
-from beamviz.output.png import write_png
+from beamviz.output.png import write_png, write_rgb8_png
 from beamviz.render import Renderer, shoot_for_pass
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene import model as m
@@ -50,6 +52,7 @@ from beamviz.viewer.display import DisplayPass
 from beamviz.viewer.font import font_atlas
 from beamviz.viewer.overlay import OverlayPass, compose
 from beamviz.viewer.pipeline import PassResult, ShooterWorker
+from beamviz.viewer.scene_watch import SceneWatcher, file_sha256
 from beamviz.viewer.script import ScriptEvent, ScriptPlayer, load_script
 
 EXIT_OK = 0
@@ -80,12 +83,22 @@ class ViewPreparer:
         return self.last
 
 
-def _next_free_stem(folder: Path, stem: str) -> Path:
+def _next_free_stem(folder: Path, stem: str, kind: str) -> Path:
     for n in range(1, 100_000):
-        base = folder / f"{stem}-view-{n:03d}"
+        base = folder / f"{stem}-{kind}-{n:03d}"
         if not any(base.with_suffix(s).exists() for s in (".exr", ".png", ".json")):
             return base
-    raise BeamvizInputError(f"{folder}: too many saved views of {stem}")
+    raise BeamvizInputError(f"{folder}: too many saved files {stem}-{kind}-*")
+
+
+#: Letters the overlay's font lacks, in the loader's messages.
+_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "×": "x", "·": "*", "²": "^2", "³": "^3",
+                        "σ": "sigma", "α": "alpha", "→": "->", "–": "-", "—": "-"})
+
+
+def overlay_text(text: str) -> str:
+    """`text` in the printable ASCII the overlay's font covers (others become '?')."""
+    return text.translate(_ASCII).encode("ascii", "replace").decode("ascii")
 
 
 class ViewerApp:
@@ -93,10 +106,16 @@ class ViewerApp:
 
     def __init__(self, scene: m.Scene, *, save_dir: Path, events: Sequence[ScriptEvent] = (),
                  zoom: int | None = None, visible: bool = True,
-                 max_passes: int | None = None, preview_divisor: int = PREVIEW_DIVISOR) -> None:
+                 max_passes: int | None = None, preview_divisor: int = PREVIEW_DIVISOR,
+                 file_scene: m.Scene | None = None, scene_sha256: str | None = None) -> None:
+        """`scene` is what the viewer starts on: `file_scene`, what the scene file held
+        (`scene_sha256`: its bytes' hash), with the command line's film and photons."""
         from beamviz.viewer.window import Window  # glfw only once a window is wanted
 
         self.controller = ViewerController(scene, zoom=zoom, preview_divisor=preview_divisor)
+        self.file_scene = file_scene or scene
+        self.scene_sha256 = scene_sha256
+        self.watcher = SceneWatcher(Path(scene.source), scene_sha256)
         self.save_dir = save_dir
         self.player = ScriptPlayer(list(events))
         self.max_passes = max_passes
@@ -137,6 +156,7 @@ class ViewerApp:
                 self._play_script()
                 if self.quit or self.window.should_close:
                     break
+                self._watch_scene()
                 self._dirty |= self.controller.settle()
                 self._sync_worker()
                 did_pass = self._accumulate()
@@ -170,6 +190,8 @@ class ViewerApp:
     def _command(self, command: str | None) -> None:
         if command == "save":
             self.save()
+        elif command == "screenshot":
+            self.screenshot_with_image()
         elif command == "quit":
             self.quit = True
 
@@ -211,10 +233,28 @@ class ViewerApp:
                 self.screenshot(self.save_dir / value)
             elif action == "dump":
                 self._write_json(self.save_dir / value, c.snapshot())
+            elif action == "write_scene":
+                Path(c.base.source).write_bytes((self.save_dir / value).read_bytes())
+                self._watch_scene(now=True)  # the next event sees the reload's restart
             elif action == "close":
                 self.window.request_close()
             elif action == "quit":
                 self.quit = True
+
+    def _watch_scene(self, *, now: bool = False) -> None:
+        """Live reload: restart on the scene file's new content, or keep the scene shown and
+        say why the content was rejected."""
+        change = self.watcher.check(now=now)
+        if change is None:
+            return
+        self._dirty = True
+        if change.scene is None:
+            print(f"beamviz: warning: the scene file was not reloaded: {change.error}",
+                  file=sys.stderr)
+            self.controller.reload_failed(overlay_text(change.error))
+            return
+        self.controller.reload(change.scene, self.file_scene)
+        self.file_scene, self.scene_sha256 = change.scene, change.sha256
 
     def _sync_worker(self) -> None:
         c = self.controller
@@ -306,23 +346,35 @@ class ViewerApp:
 
     # -- outputs ---------------------------------------------------------------------------
 
-    def save(self) -> list[Path]:
-        """Write the current average as EXR (linear), PNG (as displayed) and JSON (the view:
-        camera, film, settings, passes), named <scene>-view-NNN.* in the save folder."""
+    def _savable(self) -> tuple[Renderer, dict] | None:
+        """The renderer of the view shown and its image's metadata, or None (the overlay's
+        status says why there is nothing to save)."""
         c = self.controller
         r = self.renderer
         if c.preview:
             c.status = "the camera is moving: saves are made at full resolution once it rests"
-            return []
+            return None
         if r is None or self.renderer_generation != c.generation or r.average.passes == 0:
             c.status = "nothing to save yet: no pass of this view has finished"
-            return []
-        mean = r.average.mean
-        base = _next_free_stem(self.save_dir, Path(c.base.source).stem)
-        # The view is described from the scene the passes were computed in.
-        view = {**c.snapshot(), **view_of(r.prepared.scene), "passes": r.average.passes}
+            return None
         meta = {**image_metadata(r.prepared, passes=r.average.passes, backend=r.backend.name,
                                  estimator=r.backend.estimator), "viewer": "yes"}
+        # The bytes the scene shown was loaded from: the file may hold a later, broken edit.
+        meta["scene_sha256"] = self.scene_sha256 or "none"
+        return r, meta
+
+    def save(self) -> list[Path]:
+        """Write the current average as EXR (linear), PNG (as displayed) and JSON (the view:
+        camera, film, settings, passes), named <scene>-view-NNN.* in the save folder; the
+        EXR header and the PNG's text chunks hold the image's metadata."""
+        c = self.controller
+        if (savable := self._savable()) is None:
+            return []
+        r, meta = savable
+        mean = r.average.mean
+        base = _next_free_stem(self.save_dir, Path(c.base.source).stem, "view")
+        # The view is described from the scene the passes were computed in.
+        view = {**c.snapshot(), **view_of(r.prepared.scene), "passes": r.average.passes}
         # What `render --from` needs to check and remake the image, as the EXR says it.
         view.update({key: meta[key] for key in ("scene", "scene_sha256", "estimator")})
         exr, png, sidecar = (base.with_suffix(s) for s in (".exr", ".png", ".json"))
@@ -331,7 +383,7 @@ class ViewerApp:
         # (saturated, exposed radiance)^(GAMMA_REF / gamma).
         with np.errstate(under="ignore"):
             shown = np.clip(mean * 2.0 ** c.exposure, 0.0, 1.0) ** (DEFAULT_GAMMA / c.gamma)
-        write_png(png, shown)
+        write_png(png, shown, metadata=meta)
         c.saved.append(exr)
         c.status = f"saved {exr.name} (+ .png, .json) after {r.average.passes} passes"
         view["files"] = {"exr": exr.name, "png": png.name}
@@ -339,15 +391,33 @@ class ViewerApp:
         self._write_json(sidecar, view)
         return [exr, png, sidecar]
 
-    def screenshot(self, path: Path) -> None:
-        """Draw a frame and write the window framebuffer (overlay included) as a PNG."""
-        from PIL import Image
+    def screenshot_with_image(self) -> list[Path]:
+        """The screenshot key: the window as it looks (overlay included) as PNG, and the
+        average behind it as EXR, named <scene>-shot-NNN.* in the save folder, both with
+        the image's metadata (as `save` writes it)."""
+        c = self.controller
+        if (savable := self._savable()) is None:
+            return []
+        r, meta = savable
+        base = _next_free_stem(self.save_dir, Path(c.base.source).stem, "shot")
+        exr, png = base.with_suffix(".exr"), base.with_suffix(".png")
+        write_exr(exr, r.average.mean, meta)
+        write_rgb8_png(png, self.window_pixels(), metadata=meta)
+        c.saved.append(png)
+        c.status = f"screenshot {png.name} (+ .exr) after {r.average.passes} passes"
+        return [exr, png]
 
+    def window_pixels(self) -> np.ndarray:
+        """Draw a frame and read the window framebuffer back: (H, W, 3) uint8, row 0 at the
+        top."""
         self.draw()
         width, height = self.window.framebuffer_size
         data = self.ctx.screen.read(viewport=(0, 0, width, height), components=3)
-        pixels = np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1]
-        Image.fromarray(np.ascontiguousarray(pixels), mode="RGB").save(path)
+        return np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1]
+
+    def screenshot(self, path: Path) -> None:
+        """The script's screenshot: the window framebuffer (overlay included) as a PNG."""
+        write_rgb8_png(path, self.window_pixels())
 
     @staticmethod
     def _write_json(path: Path, data: dict) -> None:
@@ -408,19 +478,21 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     save_dir = Path(save_dir)
     if not save_dir.is_dir():
         raise BeamvizInputError(f"save folder {save_dir} does not exist")
-    scene = load_scene(scene_path)
-    film = replace(scene.film, width=width or scene.film.width,
-                   height=height or scene.film.height)
-    render = scene.render
+    sha256 = file_sha256(Path(scene_path))
+    file_scene = load_scene(scene_path)
+    film = replace(file_scene.film, width=width or file_scene.film.width,
+                   height=height or file_scene.film.height)
+    render = file_scene.render
     if beams_per_pass is not None:
         render = replace(render, beams_per_pass=beams_per_pass)
     if seed is not None:
         render = replace(render, seed=seed)
-    scene = replace(scene, film=film, render=render)
+    scene = replace(file_scene, film=film, render=render)
     events = load_script(script) if script is not None else []
     try:
         app = ViewerApp(scene, save_dir=save_dir, events=events, zoom=zoom, visible=visible,
-                        max_passes=max_passes, preview_divisor=preview_divisor)
+                        max_passes=max_passes, preview_divisor=preview_divisor,
+                        file_scene=file_scene, scene_sha256=sha256)
     except GpuUnavailable as err:
         print(f"beamviz: error: {err}", file=sys.stderr)
         return EXIT_NO_DISPLAY

@@ -18,6 +18,15 @@ full resolution. A full-resolution progression is exactly the one a headless ren
 same view computes; previews are never saved, and scripted events count only
 full-resolution passes (`full_passes`), so a script sees the same images whatever the
 machine's speed.
+
+Pass rates: `rates()` measures passes/s, and what the GPU side and the shooter alone would
+allow, over the same passes -- those of the current progression that finished in the last
+RATE_WINDOW_S -- so the measured rate can never exceed the GPU side's (each pass's main-thread
+time lies between its finish and the one before). A restart starts the timings afresh: a
+preview's small passes and the full film's are never averaged together.
+
+Live reload: `reload()` applies what the scene file now holds and restarts;
+`reload_failed()` keeps the scene shown and puts the one-line error in the overlay.
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ BEAMS_RANGE = (1, 10_000_000)
 DEFAULT_GAMMA = 2.2  # with this gamma the display is exactly the sRGB PNG preview tonemap
 MIN_WINDOW_WIDTH = 512  # the default zoom makes the window at least this wide
 FPS_WINDOW_S = 2.0  # the fps shown counts the frames of the last this many seconds
+RATE_WINDOW_S = 5.0  # the pass rates count the passes of the last this many seconds
 PREVIEW_DIVISOR = 2  # film side divisor of the preview while the camera moves (1: off)
 REST_S = 0.3  # no camera input for this long: back to full resolution
 
@@ -62,10 +72,19 @@ HELP: tuple[tuple[str, str], ...] = (
     ("A / shift+A", f"alpha +/- {ALPHA_STEP} (restarts)"),
     ("B / shift+B", "photons per pass: double / halve (restarts)"),
     ("S", "save the average: EXR + PNG + JSON"),
+    ("P", "screenshot: the window as PNG + the EXR"),
     ("O", "overlay on/off"),
     ("H, F1", "this help"),
     ("Esc, Q", "quit"),
 )
+
+
+#: The per-pass timings: reset by every restart, so they describe one progression's passes.
+PASS_STAGES = ("shoot", "camera", "gl", "accumulate", "main")
+
+
+def rate(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
 
 
 def default_zoom(width: int) -> int:
@@ -114,6 +133,9 @@ class Progress:
     last_pass_at: float | None = None
     dropped_pixels: int = 0
     dropped_beams: int = 0
+    #: (finished at, main-thread seconds, shoot seconds) of the passes of the last
+    #: RATE_WINDOW_S and at least the last two: what `ViewerController.rates` counts.
+    recent: deque[tuple[float, float, float]] = field(default_factory=deque)
 
 
 class ViewerController:
@@ -140,12 +162,12 @@ class ViewerController:
         self.restarts = 0
         self.restart_reason = "start"
         self.progress = Progress(started=clock())
-        self.ema = {name: Ema() for name in ("shoot", "camera", "gl", "accumulate", "main",
-                                             "display", "interval")}
+        self.ema = {name: Ema() for name in (*PASS_STAGES, "display")}
         self.prepare_seconds = 0.0
         self.frame_times: deque[float] = deque(maxlen=120)
         self.saved: list[Path] = []
         self.status = ""  # last message (saved files, limits), shown under the stats
+        self.reload_error = ""  # why the scene file's last edit was not loaded
         self.window_height = self.framebuffer[1]
 
     # -- what the passes are computed from ---------------------------------------------------
@@ -190,13 +212,35 @@ class ViewerController:
         self.restarts += 1
         self.restart_reason = reason
         self.progress = Progress(started=self.clock())
-        for name in ("interval",):
+        for name in PASS_STAGES:  # the timings describe the passes of this progression
             self.ema[name].reset()
+
+    def reload(self, scene: m.Scene, previous: m.Scene) -> None:
+        """The scene file now holds `scene` (it held `previous`): show it, from pass 1.
+
+        What the edit changed wins -- the camera, α, photons per pass, every other setting
+        and the world; what it left alone keeps the viewer's value (its camera, α and photons
+        per pass, so an edit of a medium keeps the view). The film stays the window's.
+        """
+        if scene.camera != previous.camera:
+            self.camera = ViewCamera.from_scene(scene.camera)
+        if scene.render.alpha != previous.render.alpha:
+            self.alpha = scene.render.alpha
+        if scene.render.beams_per_pass != previous.render.beams_per_pass:
+            self.beams_per_pass = scene.render.beams_per_pass
+        self.base = replace(scene, film=self.base.film)
+        self.reload_error = ""
+        self.restart("scene file changed")
+
+    def reload_failed(self, message: str) -> None:
+        """The scene file's new content was rejected: keep the scene shown, say why."""
+        self.reload_error = message
 
     # -- input -----------------------------------------------------------------------------
 
     def key(self, name: str, mods: frozenset[str] = frozenset()) -> str | None:
-        """Apply one key press. Returns a command for the app ("save", "quit") or None.
+        """Apply one key press. Returns a command for the app ("save", "screenshot",
+        "quit") or None.
 
         `name` is an upper-case key name ("E", "F1", "UP", "PAGE_DOWN", "ESCAPE").
         """
@@ -229,6 +273,8 @@ class ViewerController:
             self.camera_moved("camera reset")
         elif name == "S":
             return "save"
+        elif name == "P":
+            return "screenshot"
         elif name in ("ESCAPE", "Q"):
             return "quit"
         elif name in ("UP", "DOWN", "LEFT", "RIGHT", "PAGE_UP", "PAGE_DOWN"):
@@ -283,8 +329,10 @@ class ViewerController:
         """Book pass `pass_index` (of the current generation) as accumulated."""
         p = self.progress
         now = self.clock()
-        if p.last_pass_at is not None:
-            self.ema["interval"].add(now - p.last_pass_at)
+        main = timing.camera + timing.gl + timing.accumulate
+        p.recent.append((now, main, timing.shoot))
+        while len(p.recent) > 2 and p.recent[0][0] < now - RATE_WINDOW_S:
+            p.recent.popleft()
         if p.first_pass_at is None:
             p.first_pass_at = now
         p.last_pass_at = now
@@ -297,7 +345,7 @@ class ViewerController:
         p.dropped_beams += dropped_beams
         for name in ("shoot", "camera", "gl", "accumulate"):
             self.ema[name].add(getattr(timing, name))
-        self.ema["main"].add(timing.camera + timing.gl + timing.accumulate)
+        self.ema["main"].add(main)
         if timing.prepare:
             self.prepare_seconds = timing.prepare
 
@@ -324,13 +372,28 @@ class ViewerController:
         value = self.ema[name].value
         return "-" if value is None else f"{1e3 * value:.1f}"
 
-    def _rate(self, name: str) -> str:
-        value = self.ema[name].value
-        return "-" if not value else f"{1.0 / value:.1f}"
+    def rates(self) -> dict[str, float | None]:
+        """Passes per second of the current progression, and the rates its GPU side (main
+        thread: camera + GL + accumulate) and its shooter alone would allow, all over the
+        passes it finished in the last RATE_WINDOW_S (at least the last two): the passes
+        after the first of them, over the wall time from the first to the last. None until
+        two passes have finished."""
+        later = list(self.progress.recent)[1:]
+        if not later:
+            return {"passes": None, "gpu_side": None, "shooter": None}
+        span = later[-1][0] - self.progress.recent[0][0]
+        main = sum(r[1] for r in later)
+        shoot = sum(r[2] for r in later)
+        n = len(later)
+        return {"passes": n / span if span > 0 else None,
+                "gpu_side": n / main if main > 0 else None,
+                "shooter": n / shoot if shoot > 0 else None}
 
     def overlay_lines(self) -> list[str]:
-        """The stats overlay, one string per line (pure ASCII: the font atlas covers 32-126)."""
+        """The stats overlay, one string per line (pure ASCII: the font atlas covers 32-126),
+        most important first."""
         p = self.progress
+        rates = self.rates()
         elapsed = self.clock() - p.started
         radius = p.radius if p.passes else self.base.render.radius  # r_1 before pass 1
         name = Path(self.base.source).stem
@@ -346,10 +409,15 @@ class ViewerController:
             f"elapsed {elapsed:.2f} s  radius {radius:.4g} m  alpha {self.alpha:.2f}",
             f"ms/pass: GL {self._ms('gl')}  CPU shoot {self._ms('shoot')}  "
             f"CPU camera {self._ms('camera')}  accum {self._ms('accumulate')}",
-            f"passes/s {self._rate('interval')}  (GPU side {self._rate('main')}, "
-            f"shooter {self._rate('shoot')})  fps {self.fps():.1f}",
+            f"passes/s{' (preview)' if self.preview else ''} {rate(rates['passes'])}  "
+            f"(GPU side {rate(rates['gpu_side'])}, shooter {rate(rates['shooter'])})  "
+            f"fps {self.fps():.1f}",
             f"exposure {self.exposure:+.2f} EV  gamma {self.gamma:.2f}",
         ]
+        if self.reload_error:  # second, so that a small window keeps it (compose drops lines
+            # from the bottom)
+            lines.insert(1, f"scene file not reloaded (showing the last good one): "
+                            f"{self.reload_error}")
         if p.dropped_pixels or p.dropped_beams:
             lines.append(f"firewall: {p.dropped_pixels} pixels, {p.dropped_beams} beams dropped")
         if self.status:
@@ -382,6 +450,8 @@ class ViewerController:
             "show_help": self.show_help,
             "ms_per_pass": {name: (None if e.value is None else 1e3 * e.value)
                             for name, e in self.ema.items()},
+            "per_second": self.rates(),
+            "reload_error": self.reload_error,
             "fps": self.fps(),
             "overlay": self.overlay_lines(),
             "help": self.help_lines() if self.show_help else [],

@@ -14,6 +14,8 @@ One action per event::
     {"after_pass": 2, "resize": [640, 480]}             window framebuffer size, pixels
     {"after_pass": 3, "screenshot": "shot.png"}         the window framebuffer, overlay and all
     {"after_pass": 3, "dump": "state.json"}             the controller state and overlay text
+    {"after_pass": 2, "write_scene": "edit.toml"}       save edit.toml's text as the scene
+                                                        file, as an editor would (live reload)
     {"after_pass": 5, "close": true}                    as if the window's close box was hit
     {"after_pass": 5, "quit": true}                     end the viewer
 
@@ -31,7 +33,8 @@ from typing import Any
 
 from beamviz.errors import BeamvizInputError
 
-ACTIONS = ("key", "mouse_drag", "scroll", "resize", "screenshot", "dump", "close", "quit")
+ACTIONS = ("key", "mouse_drag", "scroll", "resize", "screenshot", "dump", "write_scene", "close",
+           "quit")
 BUTTONS = ("left", "right", "middle")
 MODIFIERS = ("shift", "ctrl", "alt")
 _EXTRA = {"mouse_drag": ("button", "mods")}
@@ -117,7 +120,7 @@ def parse_event(obj: Any, line: int = 0) -> ScriptEvent:
         if w < 1 or h < 1 or w != int(w) or h != int(h):
             raise ValueError(f"resize must be two positive integers, got {value!r}")
         value = (int(w), int(h))
-    elif action in ("screenshot", "dump"):
+    elif action in ("screenshot", "dump", "write_scene"):
         if not isinstance(value, str) or not value or Path(value).is_absolute():
             raise ValueError(f"{action} must be a file name relative to the save folder")
     elif value is not True:

@@ -75,7 +75,7 @@ def test_pass_changes_restart_at_pass_one(controller, clock, name, action) -> No
     assert f"radius {controller.base.render.radius:.4g} m" in controller.overlay_lines()[3]
 
 
-DISPLAY_ONLY = ["E", "G", "H", "F1", "O", "S"]
+DISPLAY_ONLY = ["E", "G", "H", "F1", "O", "S", "P"]
 
 
 @pytest.mark.parametrize("key", DISPLAY_ONLY)
@@ -116,6 +116,7 @@ def test_exposure_gamma_alpha_beams_steps_and_limits(controller) -> None:
 
 def test_commands_and_toggles(controller) -> None:
     assert controller.key("S") == "save"
+    assert controller.key("P") == "screenshot"
     assert controller.key("ESCAPE") == "quit"
     assert controller.key("Q") == "quit"
     assert controller.key("H") is None and controller.show_help
@@ -227,3 +228,68 @@ def test_settings_restarts_are_full_resolution_and_previews_can_be_off():
     off = ViewerController(scene, preview_divisor=1, clock=_Clock())
     off.scroll(1.0)
     assert not off.preview and off.scene().film == scene.film
+
+
+def test_pass_rate_never_exceeds_the_gpu_side_across_a_preview(controller, clock) -> None:
+    """The rates describe the same passes of one progression: a pass's main-thread time lies
+    between its finish and the previous one's, so passes/s ≤ GPU side always -- also right
+    after a camera move switches from slow full-film passes to fast preview ones."""
+    def book(count: int, main: float, spacing: float) -> None:
+        for _ in range(count):
+            clock.now += spacing
+            controller.pass_done(controller.progress.passes + 1, photons=500, beams=1300,
+                                 radius=0.01, timing=PassTiming(
+                                     shoot=0.1 * main, camera=0.2 * main, gl=0.7 * main,
+                                     accumulate=0.1 * main))
+            rates = controller.rates()
+            if controller.progress.passes >= 2:
+                assert rates["passes"] <= rates["gpu_side"]
+                assert rates["passes"] == pytest.approx(1 / spacing)
+                assert rates["gpu_side"] == pytest.approx(1 / main)
+
+    book(6, main=1.0, spacing=1.05)
+    controller.drag(10, 0, "left")
+    assert controller.preview and controller.rates()["passes"] is None
+    assert "passes/s (preview) -  (GPU side -, shooter -)" in controller.overlay_lines()[5]
+    book(4, main=0.25, spacing=0.27)
+    assert "passes/s (preview) 3.7  (GPU side 4.0, shooter 40.0)" in \
+        controller.overlay_lines()[5]
+
+
+def test_pass_rates_count_the_last_seconds(controller, clock) -> None:
+    from beamviz.viewer.controller import RATE_WINDOW_S
+
+    _book(controller, clock, 40, dt=0.5)  # slow passes, then fast ones
+    _book(controller, clock, int(RATE_WINDOW_S / 0.05) + 5, dt=0.05)
+    assert controller.rates()["passes"] == pytest.approx(20.0)
+
+
+def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(controller) -> None:
+    file_scene = load_scene(SCENE)
+    controller.drag(30, 0, "left")
+    controller.key("B")
+    orbited, generation = controller.camera.to_scene(), controller.generation
+    fog = replace(file_scene.media[0], sigma_s=(0.5, 0.5, 0.5))
+    edited = replace(file_scene, media=(fog, *file_scene.media[1:]))
+    controller.reload(edited, file_scene)
+    assert controller.generation == generation + 1
+    assert controller.restart_reason == "scene file changed"
+    assert controller.scene().media[0].sigma_s == (0.5, 0.5, 0.5)
+    assert controller.camera.to_scene() == orbited  # the edit left the camera alone
+    assert controller.beams_per_pass == 1000 and controller.film == (64, 48)
+    moved = replace(edited, camera=replace(edited.camera, fov=30.0),
+                    render=replace(edited.render, alpha=0.6))
+    controller.reload(moved, edited)
+    assert controller.scene().camera == moved.camera and controller.alpha == 0.6
+    assert controller.beams_per_pass == 1000  # still the viewer's: the file kept its value
+
+
+def test_a_rejected_edit_keeps_the_scene_and_shows_why(controller) -> None:
+    generation, scene = controller.generation, controller.scene()
+    controller.reload_failed("scene.toml: medium[0].sigma_s: must be >= 0, got -1")
+    assert controller.generation == generation and controller.scene() == scene
+    lines = controller.overlay_lines()
+    assert "medium[0].sigma_s: must be >= 0" in lines[1]  # second: a small window keeps it
+    assert controller.snapshot()["reload_error"].startswith("scene.toml: medium[0]")
+    controller.reload(load_scene(SCENE), load_scene(SCENE))
+    assert controller.reload_error == "" and "sigma_s" not in controller.overlay_lines()[1]
