@@ -9,6 +9,7 @@ float32 rounding of the EXR.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -24,6 +25,7 @@ from beamviz.render_cpu import CpuBackend
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
+from beamviz.viewer.overlay import MARGIN, PADDING
 from tests.viewer.conftest import SCENE
 
 RMSE_TOL = 1e-6
@@ -91,6 +93,9 @@ def test_saved_average_equals_headless_render(viewer, reference) -> None:
     assert f"radius {state['radius']:.4g} m" in text
     for stage in ("gl", "shoot", "camera"):
         assert state["ms_per_pass"][stage] > 0
+    # Measured over the same passes, the pass rate cannot beat the main thread's share.
+    rates = state["per_second"]
+    assert 0 < rates["passes"] <= rates["gpu_side"]
 
 
 def test_camera_drag_restarts_progression_and_matches_headless(viewer, reference) -> None:
@@ -217,11 +222,17 @@ def test_overlay_screenshot_has_text(viewer) -> None:
     bare = np.asarray(Image.open(run.save_dir / "bare.png").convert("RGB"))
     assert shot.shape == bare.shape == (384, 512, 3)
     stats_box = (8, 8, 340, 125)  # inside the stats panel, top left: 7 lines of 17 pixels
-    help_box = (8, 140, 380, 380)  # inside the help panel below it: 15 lines
+    help_box = (8, 143, 380, 372)  # inside the help panel below it (from 141 to 372)
     stats, help_text = _text_mask(shot, stats_box), _text_mask(shot, help_box)
     assert stats.sum() > 1000 and help_text.sum() > 1000
     assert _text_rows(stats) == 7
-    assert _text_rows(help_text) >= 13  # the last line may run past the window's bottom edge
+    # 13 of the help's 15 lines fit above the bottom margin; the rest are dropped, not cut:
+    # the panel ends at 141 + 13 * 17 + 2 * PADDING, and below it the window shows the image.
+    assert _text_rows(help_text) == 13
+    bottom = 141 + 13 * 17 + 2 * PADDING
+    assert bottom <= 384 - MARGIN
+    np.testing.assert_array_equal(shot[bottom:], bare[bottom:])
+    assert not np.array_equal(shot[bottom - 2 * PADDING:bottom], bare[bottom - 2 * PADDING:bottom])
     # The panel darkens the image behind the text to 38% (O hides the overlay).
     left, top, right, bottom = stats_box
     behind = ~stats
@@ -229,6 +240,73 @@ def test_overlay_screenshot_has_text(viewer) -> None:
     plain = bare[top:bottom, left:right][behind].astype(float)
     assert plain.max() > TEXT_LEVEL  # the bright cone is there, under the panel
     assert shown.mean() < 0.5 * plain.mean()
+
+
+def test_overlay_after_a_resize_to_a_small_window_drops_whole_lines(viewer) -> None:
+    run = viewer([
+        {"after_pass": 1, "resize": [256, 120]},
+        {"after_pass": 1, "key": "H"},
+        {"after_pass": 1, "screenshot": "small.png"},
+        {"after_pass": 1, "key": "O"},
+        {"after_pass": 1, "screenshot": "bare.png"},
+        {"after_pass": 1, "quit": True},
+    ])
+    shot = np.asarray(Image.open(run.save_dir / "small.png").convert("RGB"))
+    bare = np.asarray(Image.open(run.save_dir / "bare.png").convert("RGB"))
+    assert shot.shape == bare.shape == (120, 256, 3)
+    # Five 17-pixel lines fit between the margins and paddings (the long ones wrapped), in
+    # one panel from (6, 6) to at most (250, 101); the help panel finds no room below it.
+    rows = (120 - 2 * MARGIN - 2 * PADDING) // 17
+    bottom = MARGIN + rows * 17 + 2 * PADDING
+    assert (rows, bottom) == (5, 101)
+    assert _text_rows(_text_mask(shot, (8, 8, 248, bottom - 2))) == rows
+    np.testing.assert_array_equal(shot[bottom:], bare[bottom:])
+    np.testing.assert_array_equal(shot[:, 256 - MARGIN:], bare[:, 256 - MARGIN:])
+
+
+def test_live_reload_restarts_on_an_edit_and_keeps_the_scene_on_a_broken_one(
+        viewer, reference, tmp_path) -> None:
+    scene = tmp_path / "scene.toml"
+    text = SCENE.read_text()
+    scene.write_text(text)
+    (tmp_path / "broken.toml").write_text(text.replace("g = 0.3", "g = 2.0"))
+    edited = text.replace("power = [60.0, 57.0, 50.0]", "power = [90.0, 30.0, 50.0]")
+    assert edited != text
+    (tmp_path / "edited.toml").write_text(edited)
+    run = viewer([
+        {"after_pass": 1, "write_scene": "../broken.toml"},
+        {"after_pass": 2, "dump": "broken.json"},
+        {"after_pass": 2, "write_scene": "../edited.toml"},
+        {"after_pass": 0, "dump": "reloaded.json"},
+        {"after_pass": 2, "write_scene": "../broken.toml"},  # broken again: shown is edited
+        {"after_pass": 2, "key": "S"},
+        {"after_pass": 2, "key": "P"},
+        {"after_pass": 2, "quit": True},
+    ], scene=scene)
+    broken, reloaded = run.json("broken.json"), run.json("reloaded.json")
+    # The broken edit: the same progression goes on, its error on the overlay's second line.
+    assert broken["generation"] == 1 and broken["passes"] == 2
+    assert broken["reload_error"].startswith(f"{scene}: medium[0].g")
+    assert "medium[0].g" in broken["overlay"][1]
+    assert "the scene file was not reloaded" in run.output
+    # The good edit restarts, and what is saved is the headless render of the edited file.
+    assert reloaded["generation"] == 2 and reloaded["passes"] == 0
+    assert reloaded["restart_reason"] == "scene file changed" and not reloaded["reload_error"]
+    # Saved while the file held a broken edit again: the header names what was shown.
+    pixels, _, sidecar = _saved_view(run)
+    _, meta = read_exr(sidecar.with_suffix(".exr"))
+    assert meta["scene_sha256"] == hashlib.sha256(edited.encode()).hexdigest()
+    scene.write_text(edited)
+    assert relative_rmse(pixels, reference(sidecar)) < RMSE_TOL
+    # P: the window as PNG, with the same metadata, and the same average as EXR.
+    [shot] = run.save_dir.glob("*-shot-001.png")
+    picture = Image.open(shot)
+    assert picture.size == (512, 384)
+    assert picture.text["scene_sha256"] == meta["scene_sha256"]
+    assert picture.text["passes"] == "2" and picture.text["viewer"] == "yes"
+    shot_pixels, shot_meta = read_exr(shot.with_suffix(".exr"))
+    np.testing.assert_array_equal(shot_pixels, pixels)
+    assert shot_meta == meta
 
 
 def test_no_display_is_exit_status_3_with_one_line(monkeypatch, capsys, tmp_path) -> None:
