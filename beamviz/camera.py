@@ -9,6 +9,10 @@ Conventions: image row 0 is the top of the picture; pixel (row i, column j) has 
 (j + 0.5, i + 0.5) in pixel units, offset by the pass's sub-pixel jitter (same for every
 pixel of a pass, so the GPU can reproduce it with one projection). Camera space looks down -z
 (OpenGL), with +x right and +y up.
+
+The view and projection matrices are pyrr's (`create_look_at`, and the off-centre frustum of
+`create_perspective_projection_from_bounds`, which is what a jittered or lens-sheared pass
+needs); pyrr writes them for row vectors, this module hands them out for column vectors.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pyrr
 
 from beamviz.scene import model as m
 
@@ -93,41 +98,43 @@ class PinholeCamera:
             d = self.focus_distance * d - self.lens_offset  # focus point, from the lens point
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
+    def _look_from(self, eye: np.ndarray) -> np.ndarray:
+        """The view matrix of this camera's basis with its eye at `eye` (column vectors)."""
+        return _column_vectors(pyrr.matrix44.create_look_at(eye, eye + self.forward, self.up,
+                                                            dtype=np.float64))
+
     def world_to_view(self) -> np.ndarray:
         """4×4 float64 matrix (column-vector convention) mapping world points to camera space
-        (-z forward). Translation is included; the GPU uses `rotation_only=True` with
-        camera-relative positions instead (see `world_to_clip`)."""
-        r = np.stack([self.right, self.up, -self.forward])
-        mat = np.eye(4)
-        mat[:3, :3] = r
-        mat[:3, 3] = -r @ self.position
-        return mat
+        (-z forward). Translation is included; the GPU uses camera-relative positions and
+        the rotation alone instead (see `world_to_clip_camera_relative`)."""
+        return self._look_from(self.position)
 
     def projection(self, near: float, far: float,
                    jitter: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """OpenGL perspective matrix (column-vector convention) whose pixel centres match
         `pixel_directions(jitter)` exactly: the jitter shifts the frustum by (dx, dy) pixels."""
         t = self.tan_half_fov
-        proj = np.zeros((4, 4))
-        proj[0, 0] = 1.0 / (t * self.aspect)
-        proj[1, 1] = 1.0 / t
-        # The fragment at window pixel centre c must see the ray through c + jitter, so NDC is
-        # shifted by -2dx/W in x and +2dy/H in y (rows run down). NDC x = P00·x/(-z) - P02, so
-        # the shift goes in the third column (a sheared frustum). A lens point offset by
-        # (lx, ly) from the lens centre shears the frustum so that the focus plane keeps its
-        # image: NDC x = x'/(z t a) + lx/(t a f) for x' measured from the lens point.
+        # The near-plane window of the pinhole frustum is ±(half_w, half_h). The fragment at
+        # window pixel centre c must see the ray through c + jitter, so the window moves by
+        # (dx, -dy) pixels, 2·half_w/W and 2·half_h/H metres each (rows run down): an
+        # off-centre frustum. A lens point offset by (lx, ly) from the lens centre moves it
+        # by -(lx, ly)·near/f more, so the focus plane (at f) keeps its image.
+        half_w, half_h = near * t * self.aspect, near * t
         lx, ly = self.lens_offset @ self.right, self.lens_offset @ self.up
-        proj[0, 2] = 2.0 * jitter[0] / self.width - lx / (t * self.aspect * self.focus_distance)
-        proj[1, 2] = -2.0 * jitter[1] / self.height - ly / (t * self.focus_distance)
-        proj[2, 2] = -(far + near) / (far - near)
-        proj[2, 3] = -2.0 * far * near / (far - near)
-        proj[3, 2] = -1.0
-        return proj
+        cx = 2.0 * jitter[0] / self.width * half_w - lx * near / self.focus_distance
+        cy = -2.0 * jitter[1] / self.height * half_h - ly * near / self.focus_distance
+        return _column_vectors(pyrr.matrix44.create_perspective_projection_from_bounds(
+            cx - half_w, cx + half_w, cy - half_h, cy + half_h, near, far, dtype=np.float64))
 
     def world_to_clip_camera_relative(self, near: float, far: float,
                                       jitter: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """Projection × rotation for positions given relative to the eye (x - eye), so that
         float32 GPU coordinates stay precise far from the origin (theory.md §6)."""
-        view = np.eye(4)
-        view[:3, :3] = np.stack([self.right, self.up, -self.forward])
-        return self.projection(near, far, jitter) @ view
+        return self.projection(near, far, jitter) @ self._look_from(np.zeros(3))
+
+
+def _column_vectors(matrix: np.ndarray) -> np.ndarray:
+    """A pyrr matrix, which maps row vectors (v @ M), for column vectors (M @ v): its
+    transpose. (gpu/targets.py's `mat4_bytes` transposes back for OpenGL's column-major
+    upload.)"""
+    return np.ascontiguousarray(matrix.T)
