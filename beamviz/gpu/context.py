@@ -55,6 +55,9 @@ EXPECT_ENV_VAR = "BEAMVIZ_EXPECT_LLVMPIPE"
 HEADLESS_BACKENDS: tuple[str, ...] = ("egl", "osmesa")
 
 _CPU_HINT = "use --backend cpu to render without a GPU"
+# Windows are the viewer's, and `beamviz view` has no --backend: point at the command that
+# renders without one.
+_WINDOW_HINT = "render headless with `beamviz render`, which needs no display"
 
 # A few EGL error codes, so "eglCreateContext failed (0x3009)" says what it means.
 _EGL_ERRORS = {
@@ -291,7 +294,7 @@ def _display_problem() -> str | None:
         return (
             "cannot open a window: $DISPLAY is unset (no X server); start a virtual one with "
             "`Xvfb :99 -screen 0 1280x720x24 &` and `export DISPLAY=:99` (or run under "
-            "`xvfb-run -a`), or render headless with `beamviz render`, which needs no display"
+            f"`xvfb-run -a`), or {_WINDOW_HINT}"
         )
     return None
 
@@ -330,7 +333,7 @@ def create_window(
         import glfw
         import moderngl
     except ImportError as exc:
-        raise GpuUnavailable(f"cannot open a window: {_one_line(exc)}; {_CPU_HINT}") from exc
+        raise GpuUnavailable(f"cannot open a window: {_one_line(exc)}; {_WINDOW_HINT}") from exc
 
     errors: list[str] = []
 
@@ -349,7 +352,7 @@ def create_window(
     try:
         if not _windows and not glfw.init():
             raise DisplayUnavailable(
-                f"cannot open a window: glfw.init() failed ({why()}); {_CPU_HINT}"
+                f"cannot open a window: glfw.init() failed ({why()}); {_WINDOW_HINT}"
             )
         glfw.default_window_hints()
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 4)
@@ -363,7 +366,7 @@ def create_window(
                 glfw.terminate()
             raise GpuUnavailable(
                 f"cannot open a {width}x{height} window with an OpenGL 4.5 core context "
-                f"({why()}); render headless or {_CPU_HINT}"
+                f"({why()}); {_WINDOW_HINT}"
             )
         glfw.make_context_current(window)
         try:
@@ -374,7 +377,7 @@ def create_window(
                 glfw.terminate()
             raise GpuUnavailable(
                 f"window opened but moderngl could not attach to its context "
-                f"({_one_line(exc)}); {_CPU_HINT}"
+                f"({_one_line(exc)}); {_WINDOW_HINT}"
             ) from exc
     finally:
         glfw.set_error_callback(None)

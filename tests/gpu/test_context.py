@@ -118,3 +118,21 @@ def test_window_context_is_gl45() -> None:
     version, info = done.stdout.strip().splitlines()[-1].split("|", 1)
     assert int(version) >= 450
     assert info.strip()
+
+
+def test_window_on_a_display_that_is_not_there_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    import glfw
+
+    if context._windows:
+        pytest.skip("a window is open in this process, so glfw is initialised already")
+    monkeypatch.setenv("DISPLAY", ":9876")  # no X server there
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    try:
+        with pytest.raises(DisplayUnavailable) as info:
+            create_window(64, 64, "no server")
+    finally:
+        glfw.terminate()
+    message = str(info.value)
+    assert "glfw.init() failed" in message
+    assert "--backend" not in message and "beamviz render" in message  # as without $DISPLAY
+    assert "\n" not in message
