@@ -51,7 +51,7 @@ from beamviz.viewer.controller import (
 from beamviz.viewer.display import DisplayPass
 from beamviz.viewer.font import font_atlas
 from beamviz.viewer.overlay import OverlayPass, compose
-from beamviz.viewer.pipeline import PassResult, ShooterWorker
+from beamviz.viewer.pipeline import PassResult, SceneRejectedError, ShooterWorker
 from beamviz.viewer.scene_watch import SceneWatcher, file_sha256
 from beamviz.viewer.script import ScriptEvent, ScriptPlayer, load_script
 
@@ -108,13 +108,11 @@ class ViewerApp:
                  zoom: int | None = None, visible: bool = True,
                  max_passes: int | None = None, preview_divisor: int = PREVIEW_DIVISOR,
                  file_scene: m.Scene | None = None, scene_sha256: str | None = None) -> None:
-        """`scene` is what the viewer starts on: `file_scene`, what the scene file held
-        (`scene_sha256`: its bytes' hash), with the command line's film and photons."""
+        """`scene`, `file_scene` and `scene_sha256` as in `ViewerController`."""
         from beamviz.viewer.window import Window  # glfw only once a window is wanted
 
-        self.controller = ViewerController(scene, zoom=zoom, preview_divisor=preview_divisor)
-        self.file_scene = file_scene or scene
-        self.scene_sha256 = scene_sha256
+        self.controller = ViewerController(scene, zoom=zoom, preview_divisor=preview_divisor,
+                                           file_scene=file_scene, scene_sha256=scene_sha256)
         self.watcher = SceneWatcher(Path(scene.source), scene_sha256)
         self.save_dir = save_dir
         self.player = ScriptPlayer(list(events))
@@ -253,8 +251,7 @@ class ViewerApp:
                   file=sys.stderr)
             self.controller.reload_failed(overlay_text(change.error))
             return
-        self.controller.reload(change.scene, self.file_scene)
-        self.file_scene, self.scene_sha256 = change.scene, change.sha256
+        self.controller.reload(change.scene, change.sha256)
 
     def _sync_worker(self) -> None:
         c = self.controller
@@ -264,7 +261,14 @@ class ViewerApp:
     def _accumulate(self) -> bool:
         """Evaluate and add the next shot pass, if the worker has one ready."""
         c = self.controller
-        result = self.worker.take()
+        try:
+            result = self.worker.take()
+        except SceneRejectedError as err:
+            if not c.reload_rejected(overlay_text(str(err))):
+                raise  # the scene the viewer started on: an input error, as from the CLI
+            print(f"beamviz: warning: the scene file was not reloaded: {err}", file=sys.stderr)
+            self._dirty = True
+            return False
         if self.worker.generation == c.generation:
             c.worker_progress(self.worker.shot_passes)
         if result is None or result.generation != c.generation:
@@ -360,7 +364,7 @@ class ViewerApp:
         meta = {**image_metadata(r.prepared, passes=r.average.passes, backend=r.backend.name,
                                  estimator=r.backend.estimator), "viewer": "yes"}
         # The bytes the scene shown was loaded from: the file may hold a later, broken edit.
-        meta["scene_sha256"] = self.scene_sha256 or "none"
+        meta["scene_sha256"] = c.scene_sha256 or "none"
         return r, meta
 
     def save(self) -> list[Path]:

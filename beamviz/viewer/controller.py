@@ -26,7 +26,9 @@ time lies between its finish and the one before). A restart starts the timings a
 preview's small passes and the full film's are never averaged together.
 
 Live reload: `reload()` applies what the scene file now holds and restarts;
-`reload_failed()` keeps the scene shown and puts the one-line error in the overlay.
+`reload_failed()` keeps the scene shown and puts the one-line error in the overlay; and
+`reload_rejected()` goes back to the scene before the reload when `prepare()` rejects the
+new one (which the loader cannot know: a mesh file that cannot be read).
 """
 
 from __future__ import annotations
@@ -142,8 +144,16 @@ class ViewerController:
     """State, input handling and overlay text of the viewer (see the module docstring)."""
 
     def __init__(self, scene: m.Scene, *, zoom: int | None = None,
-                 preview_divisor: int = PREVIEW_DIVISOR, clock=time.perf_counter) -> None:
+                 preview_divisor: int = PREVIEW_DIVISOR, clock=time.perf_counter,
+                 file_scene: m.Scene | None = None, scene_sha256: str | None = None) -> None:
+        """`scene` is what the viewer starts on: `file_scene` (what the scene file held;
+        default `scene`), with the command line's film and photons; `scene_sha256` is the
+        hash of the bytes it was loaded from."""
         self.base = scene
+        self.file_scene = file_scene or scene
+        self.scene_sha256 = scene_sha256
+        # What a reload replaced, until a pass of the reloaded scene shows it prepares.
+        self._before_reload: tuple | None = None
         self.clock = clock
         self.preview_divisor = max(int(preview_divisor), 1)
         self.preview = False  # the current progression is a reduced-film preview
@@ -215,13 +225,18 @@ class ViewerController:
         for name in PASS_STAGES:  # the timings describe the passes of this progression
             self.ema[name].reset()
 
-    def reload(self, scene: m.Scene, previous: m.Scene) -> None:
-        """The scene file now holds `scene` (it held `previous`): show it, from pass 1.
+    def reload(self, scene: m.Scene, sha256: str | None) -> None:
+        """The scene file now holds `scene` (loaded from bytes of hash `sha256`; it held
+        `file_scene`): show it, from pass 1.
 
         What the edit changed wins -- the camera, α, photons per pass, every other setting
         and the world; what it left alone keeps the viewer's value (its camera, α and photons
         per pass, so an edit of a medium keeps the view). The film stays the window's.
         """
+        previous = self.file_scene
+        if self._before_reload is None:
+            self._before_reload = (self.base, self.file_scene, self.scene_sha256,
+                                   replace(self.camera), self.alpha, self.beams_per_pass)
         if scene.camera != previous.camera:
             self.camera = ViewCamera.from_scene(scene.camera)
         if scene.render.alpha != previous.render.alpha:
@@ -229,8 +244,22 @@ class ViewerController:
         if scene.render.beams_per_pass != previous.render.beams_per_pass:
             self.beams_per_pass = scene.render.beams_per_pass
         self.base = replace(scene, film=self.base.film)
+        self.file_scene, self.scene_sha256 = scene, sha256
         self.reload_error = ""
         self.restart("scene file changed")
+
+    def reload_rejected(self, message: str) -> bool:
+        """`prepare()` rejected the reloaded scene: back to the one before the reload, from
+        pass 1, the error on the overlay. False (nothing changed) when no reload is waiting
+        for its first pass: then the rejected scene is the one the viewer started on."""
+        if self._before_reload is None:
+            return False
+        (self.base, self.file_scene, self.scene_sha256, self.camera, self.alpha,
+         self.beams_per_pass) = self._before_reload
+        self._before_reload = None
+        self.reload_error = message
+        self.restart("scene file rejected")
+        return True
 
     def reload_failed(self, message: str) -> None:
         """The scene file's new content was rejected: keep the scene shown, say why."""
@@ -329,6 +358,7 @@ class ViewerController:
         """Book pass `pass_index` (of the current generation) as accumulated."""
         p = self.progress
         now = self.clock()
+        self._before_reload = None  # the scene shown prepares: a reload of it is done
         main = timing.camera + timing.gl + timing.accumulate
         p.recent.append((now, main, timing.shoot))
         while len(p.recent) > 2 and p.recent[0][0] < now - RATE_WINDOW_S:

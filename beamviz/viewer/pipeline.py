@@ -16,7 +16,10 @@ Protocol
   one pass of shooting. The pass rate is therefore bounded by the slower of the two stages,
   and approaches it when both fit on the machine's cores.
 - `take()` never blocks: it returns the waiting result of the current generation or None.
-- An exception in the worker is re-raised by the next `take()` on the main thread.
+- An exception in the worker is re-raised by the next `take()` on the main thread. A scene
+  that `prepare()` rejects as bad input (a mesh file that cannot be read) is not fatal: the
+  next `take()` raises `SceneRejectedError` for that generation, and the worker waits for the
+  next `restart`.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from beamviz.errors import BeamvizInputError
 from beamviz.scene import model as m
 from beamviz.scene.prepare import PreparedScene
 
@@ -54,6 +58,14 @@ class PassResult:
     prepare_seconds: float
 
 
+class SceneRejectedError(BeamvizInputError):
+    """`prepare()` rejected the scene of progression `generation`; the message is its own."""
+
+    def __init__(self, generation: int, error: BeamvizInputError) -> None:
+        super().__init__(str(error))
+        self.generation = generation
+
+
 class WorkerError(RuntimeError):
     """The worker thread failed; the original exception is the `__cause__`."""
 
@@ -73,6 +85,7 @@ class ShooterWorker:
         self._scene: m.Scene | None = None
         self._slot: PassResult | None = None
         self._error: BaseException | None = None
+        self._rejected: SceneRejectedError | None = None
         self._stopping = False
         #: Last pass index the worker finished shooting for the current generation.
         self.shot_passes = 0
@@ -101,6 +114,10 @@ class ShooterWorker:
         with self._cond:
             if self._error is not None:
                 raise WorkerError(f"the shooter thread failed: {self._error}") from self._error
+            if self._rejected is not None:
+                rejected, self._rejected = self._rejected, None
+                if rejected.generation == self._generation:
+                    raise rejected
             result, self._slot = self._slot, None
             if result is not None:
                 self._cond.notify_all()
@@ -112,8 +129,8 @@ class ShooterWorker:
         """Block up to `timeout` seconds for a result (tests and idle waits); True if one is
         waiting."""
         with self._cond:
-            return self._cond.wait_for(lambda: self._slot is not None or self._error is not None,
-                                       timeout)
+            return self._cond.wait_for(lambda: self._slot is not None or self._error is not None
+                                       or self._rejected is not None, timeout)
 
     def stop(self, timeout: float = 10.0) -> None:
         """Ask the worker to finish its current step and end; join it. `notify` is never
@@ -128,13 +145,15 @@ class ShooterWorker:
     def _run(self) -> None:
         prepared: PreparedScene | None = None
         prepared_generation = 0
+        rejected_generation = 0  # no passes for it: wait for the next restart
         next_pass = 1
         try:
             while True:
                 with self._cond:
                     t_wait = time.perf_counter()
-                    self._cond.wait_for(lambda: self._stopping or (
+                    self._cond.wait_for(lambda rejected=rejected_generation: self._stopping or (
                         self._scene is not None and self._slot is None
+                        and self._generation != rejected
                         and (self._max_passes is None or self.shot_passes < self._max_passes)))
                     if self._stopping:
                         return
@@ -147,7 +166,16 @@ class ShooterWorker:
                 prepare_seconds = 0.0
                 if prepared is None:
                     t0 = time.perf_counter()
-                    prepared = self._prepare(scene)
+                    try:
+                        prepared = self._prepare(scene)
+                    except BeamvizInputError as err:
+                        with self._cond:
+                            rejected_generation = generation
+                            if generation == self._generation:
+                                self._rejected = SceneRejectedError(generation, err)
+                                self._cond.notify_all()
+                                self._wake_main()
+                        continue
                     prepare_seconds = time.perf_counter() - t0
                     prepared_generation = generation
                 t0 = time.perf_counter()

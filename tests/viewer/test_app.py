@@ -273,11 +273,18 @@ def test_live_reload_restarts_on_an_edit_and_keeps_the_scene_on_a_broken_one(
     edited = text.replace("power = [60.0, 57.0, 50.0]", "power = [90.0, 30.0, 50.0]")
     assert edited != text
     (tmp_path / "edited.toml").write_text(edited)
+    # Loads, but prepare() finds the mesh empty: back to the edited scene.
+    (tmp_path / "empty.obj").write_text("# no faces\n")
+    (tmp_path / "no_mesh.toml").write_text(
+        edited + '\n[[shape]]\ntype = "mesh"\nfile = "empty.obj"\n'
+        'material = { type = "diffuse", albedo = [0.5, 0.5, 0.5] }\n')
     run = viewer([
         {"after_pass": 1, "write_scene": "../broken.toml"},
         {"after_pass": 2, "dump": "broken.json"},
         {"after_pass": 2, "write_scene": "../edited.toml"},
         {"after_pass": 0, "dump": "reloaded.json"},
+        {"after_pass": 2, "write_scene": "../no_mesh.toml"},
+        {"after_pass": 2, "dump": "rejected.json"},
         {"after_pass": 2, "write_scene": "../broken.toml"},  # broken again: shown is edited
         {"after_pass": 2, "key": "S"},
         {"after_pass": 2, "key": "P"},
@@ -292,6 +299,9 @@ def test_live_reload_restarts_on_an_edit_and_keeps_the_scene_on_a_broken_one(
     # The good edit restarts, and what is saved is the headless render of the edited file.
     assert reloaded["generation"] == 2 and reloaded["passes"] == 0
     assert reloaded["restart_reason"] == "scene file changed" and not reloaded["reload_error"]
+    rejected = run.json("rejected.json")  # reload (3), rejected by prepare: edited again (4)
+    assert rejected["generation"] == 4 and rejected["restart_reason"] == "scene file rejected"
+    assert rejected["reload_error"].startswith(f"{scene}: shape[2].file: mesh")
     # Saved while the file held a broken edit again: the header names what was shown.
     pixels, _, sidecar = _saved_view(run)
     _, meta = read_exr(sidecar.with_suffix(".exr"))

@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import pytest
 
+from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.viewer.controller import (
     HELP,
@@ -264,14 +265,18 @@ def test_pass_rates_count_the_last_seconds(controller, clock) -> None:
     assert controller.rates()["passes"] == pytest.approx(20.0)
 
 
-def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(controller) -> None:
+def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(clock) -> None:
     file_scene = load_scene(SCENE)
+    controller = ViewerController(  # started as --width 64 --height 48 --beams-per-pass 500
+        replace(file_scene, film=m.Film(64, 48),
+                render=replace(file_scene.render, beams_per_pass=500)),
+        file_scene=file_scene, clock=clock)
     controller.drag(30, 0, "left")
     controller.key("B")
     orbited, generation = controller.camera.to_scene(), controller.generation
     fog = replace(file_scene.media[0], sigma_s=(0.5, 0.5, 0.5))
     edited = replace(file_scene, media=(fog, *file_scene.media[1:]))
-    controller.reload(edited, file_scene)
+    controller.reload(edited, "sha-of-edited")
     assert controller.generation == generation + 1
     assert controller.restart_reason == "scene file changed"
     assert controller.scene().media[0].sigma_s == (0.5, 0.5, 0.5)
@@ -279,9 +284,26 @@ def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(controller) -> No
     assert controller.beams_per_pass == 1000 and controller.film == (64, 48)
     moved = replace(edited, camera=replace(edited.camera, fov=30.0),
                     render=replace(edited.render, alpha=0.6))
-    controller.reload(moved, edited)
+    controller.reload(moved, "sha-of-moved")
     assert controller.scene().camera == moved.camera and controller.alpha == 0.6
     assert controller.beams_per_pass == 1000  # still the viewer's: the file kept its value
+    # prepare() rejects it (say, a mesh file): back to the scene before the reloads, which
+    # had not shown a pass yet, with the view the viewer had.
+    assert controller.reload_rejected("mesh.obj: no triangles")
+    assert controller.scene().media == file_scene.media and controller.scene_sha256 is None
+    assert controller.camera.to_scene() == orbited and controller.alpha == 0.8
+    assert controller.restart_reason == "scene file rejected"
+    assert "mesh.obj: no triangles" in controller.overlay_lines()[1]
+    assert not controller.reload_rejected("again")  # nothing to go back to: the start scene
+
+
+def test_a_reload_that_showed_a_pass_is_not_undone(controller, clock) -> None:
+    file_scene = load_scene(SCENE)
+    fog = replace(file_scene.media[0], g=0.5)
+    controller.reload(replace(file_scene, media=(fog,)), "sha")
+    _book(controller, clock, 1)
+    assert not controller.reload_rejected("late")
+    assert controller.scene().media[0].g == 0.5 and controller.scene_sha256 == "sha"
 
 
 def test_a_rejected_edit_keeps_the_scene_and_shows_why(controller) -> None:
@@ -291,5 +313,5 @@ def test_a_rejected_edit_keeps_the_scene_and_shows_why(controller) -> None:
     lines = controller.overlay_lines()
     assert "medium[0].sigma_s: must be >= 0" in lines[1]  # second: a small window keeps it
     assert controller.snapshot()["reload_error"].startswith("scene.toml: medium[0]")
-    controller.reload(load_scene(SCENE), load_scene(SCENE))
+    controller.reload(load_scene(SCENE), None)
     assert controller.reload_error == "" and "sigma_s" not in controller.overlay_lines()[1]

@@ -10,11 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from beamviz.errors import SceneError
 from beamviz.scene import model as m
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
-from beamviz.viewer.pipeline import ShooterWorker, WorkerError
+from beamviz.viewer.pipeline import SceneRejectedError, ShooterWorker, WorkerError
 from tests.viewer.conftest import SCENE
 
 WAIT = 10.0
@@ -146,3 +147,25 @@ def test_worker_passes_equal_direct_shoot_pass() -> None:
         np.testing.assert_array_equal(result.shot.beams.data, expected.beams.data)
         assert result.prepared is results[0].prepared
     assert results[0].prepare_seconds > 0 and results[1].prepare_seconds == 0
+
+
+def test_a_scene_prepare_rejects_is_handed_over_and_the_worker_goes_on() -> None:
+    rec = Recorder()
+
+    def prepare(scene: m.Scene):
+        if scene.render.seed == 13:
+            raise SceneError("scene.toml", "shape[0].file", "cannot read mesh m.obj")
+        return rec.prepare(scene)
+
+    worker = ShooterWorker(prepare, rec.shoot)
+    try:
+        worker.restart(1, _scene(13))
+        assert worker.wait(WAIT)
+        with pytest.raises(SceneRejectedError, match=r"shape\[0\]\.file") as info:
+            worker.take()
+        assert info.value.generation == 1
+        assert worker.take() is None  # said once; no passes for it
+        worker.restart(2, _scene(7))
+        assert _take(worker).shot == ("shot", 7, 1)
+    finally:
+        worker.stop()
