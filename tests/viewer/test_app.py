@@ -77,7 +77,9 @@ def test_saved_average_equals_headless_render(viewer, reference) -> None:
     scene = load_scene(SCENE)
     assert view["camera"] == {"position": list(scene.camera.position),
                               "look_at": list(scene.camera.look_at),
-                              "up": list(scene.camera.up), "fov": scene.camera.fov}
+                              "up": list(scene.camera.up), "fov": scene.camera.fov,
+                              "lens_radius": scene.camera.lens_radius,
+                              "focus_distance": scene.camera.focus_distance}
     expected = reference(sidecar)
     assert np.mean(expected) > 0  # the comparison is not between two black images
     assert relative_rmse(pixels, expected) < RMSE_TOL
