@@ -183,7 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("scene", type=_scene, help="scene file (TOML) or bundled scene name")
     view.add_argument("--script", type=Path, help="timed input events (JSON lines), for tests")
     view.add_argument("--out-dir", type=Path, default=Path("."),
-                      help="where the S key saves EXR + PNG + JSON (default: here)")
+                      help="where the S and P keys save, and a script's files go "
+                           "(default: here)")
     _hidden_alias(view, "--save-dir", "out_dir", type=Path)
     _add_film_flags(view)
     _add_sampling_flags(view, passes_help="stop refining after this many passes")
@@ -192,6 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--preview-divisor", type=_positive_int, default=2,
                       help="while the camera moves, render a film this many times smaller "
                            "each way (1: always full resolution; default 2)")
+    view.add_argument("--hidden", action="store_true",
+                      help="never show the window (scripted runs: input, scripts and saving "
+                           "work the same)")
 
     bench = sub.add_parser("bench", help="measure shooter and GPU beam-pass throughput")
     bench.add_argument("scene", type=_scene, nargs="?",
@@ -525,7 +529,7 @@ def _view(args: argparse.Namespace) -> int:
     return run_viewer(args.scene, width=args.width, height=args.height, script=args.script,
                       save_dir=args.out_dir, beams_per_pass=args.beams_per_pass,
                       seed=args.seed, zoom=args.zoom, max_passes=args.passes,
-                      preview_divisor=args.preview_divisor)
+                      visible=not args.hidden, preview_divisor=args.preview_divisor)
 
 
 def _compare(args: argparse.Namespace) -> int:

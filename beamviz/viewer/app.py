@@ -481,7 +481,7 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
             raise BeamvizInputError(f"{flag} must be ≥ 1, got {value}")
     save_dir = Path(save_dir)
     if not save_dir.is_dir():
-        raise BeamvizInputError(f"save folder {save_dir} does not exist")
+        raise BeamvizInputError(f"output folder {save_dir} (--out-dir) does not exist")
     sha256 = file_sha256(Path(scene_path))
     file_scene = load_scene(scene_path)
     film = replace(file_scene.film, width=width or file_scene.film.width,

@@ -89,7 +89,7 @@ def viewer(tmp_path: Path) -> Callable[..., ViewerRun]:
         script_path.write_text("".join(json.dumps(e) + "\n" for e in script))
         args = [xvfb, "-a", "-s", "-screen 0 1280x1024x24", sys.executable, "-m",
                 "beamviz.viewer", str(scene), "--script", str(script_path),
-                "--save-dir", str(save_dir)]
+                "--out-dir", str(save_dir)]
         for key, value in {**SMALL, **options}.items():
             if value is not None:
                 args += [f"--{key.replace('_', '-')}", str(value)]
