@@ -229,9 +229,9 @@ class ViewerController:
         """The scene file now holds `scene` (loaded from bytes of hash `sha256`; it held
         `file_scene`): show it, from pass 1.
 
-        What the edit changed wins -- the camera, α, photons per pass, every other setting
-        and the world; what it left alone keeps the viewer's value (its camera, α and photons
-        per pass, so an edit of a medium keeps the view). The film stays the window's.
+        What the edit changed wins -- the world, the camera, each render setting; what it
+        left alone keeps the viewer's value (its camera, α and photons per pass, the command
+        line's seed), so an edit of a medium keeps the view. The film stays the window's.
         """
         previous = self.file_scene
         if self._before_reload is None:
@@ -243,7 +243,9 @@ class ViewerController:
             self.alpha = scene.render.alpha
         if scene.render.beams_per_pass != previous.render.beams_per_pass:
             self.beams_per_pass = scene.render.beams_per_pass
-        self.base = replace(scene, film=self.base.film)
+        kept = {f.name: getattr(self.base.render, f.name) for f in fields(scene.render)
+                if getattr(scene.render, f.name) == getattr(previous.render, f.name)}
+        self.base = replace(scene, film=self.base.film, render=replace(scene.render, **kept))
         self.file_scene, self.scene_sha256 = scene, sha256
         self.reload_error = ""
         self.restart("scene file changed")

@@ -267,9 +267,9 @@ def test_pass_rates_count_the_last_seconds(controller, clock) -> None:
 
 def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(clock) -> None:
     file_scene = load_scene(SCENE)
-    controller = ViewerController(  # started as --width 64 --height 48 --beams-per-pass 500
+    controller = ViewerController(  # as --width 64 --height 48 --beams-per-pass 500 --seed 5
         replace(file_scene, film=m.Film(64, 48),
-                render=replace(file_scene.render, beams_per_pass=500)),
+                render=replace(file_scene.render, beams_per_pass=500, seed=5)),
         file_scene=file_scene, clock=clock)
     controller.drag(30, 0, "left")
     controller.key("B")
@@ -282,10 +282,12 @@ def test_reload_takes_what_the_edit_changed_and_keeps_the_rest(clock) -> None:
     assert controller.scene().media[0].sigma_s == (0.5, 0.5, 0.5)
     assert controller.camera.to_scene() == orbited  # the edit left the camera alone
     assert controller.beams_per_pass == 1000 and controller.film == (64, 48)
+    assert controller.scene().render.seed == 5
     moved = replace(edited, camera=replace(edited.camera, fov=30.0),
-                    render=replace(edited.render, alpha=0.6))
+                    render=replace(edited.render, alpha=0.6, seed=9, max_bounces=3))
     controller.reload(moved, "sha-of-moved")
     assert controller.scene().camera == moved.camera and controller.alpha == 0.6
+    assert controller.scene().render.seed == 9 and controller.scene().render.max_bounces == 3
     assert controller.beams_per_pass == 1000  # still the viewer's: the file kept its value
     # prepare() rejects it (say, a mesh file): back to the scene before the reloads, which
     # had not shown a pass yet, with the view the viewer had.
