@@ -49,7 +49,7 @@ from beamviz.viewer.controller import (
     view_of,
 )
 from beamviz.viewer.display import DisplayPass
-from beamviz.viewer.font import font_atlas
+from beamviz.viewer.font import font_atlas, printable
 from beamviz.viewer.overlay import OverlayPass, compose
 from beamviz.viewer.pipeline import PassResult, SceneRejectedError, ShooterWorker
 from beamviz.viewer.scene_watch import SceneWatcher, file_sha256
@@ -89,16 +89,6 @@ def _next_free_stem(folder: Path, stem: str, kind: str) -> Path:
         if not any(base.with_suffix(s).exists() for s in (".exr", ".png", ".json")):
             return base
     raise BeamvizInputError(f"{folder}: too many saved files {stem}-{kind}-*")
-
-
-#: Letters the overlay's font lacks, in the loader's messages.
-_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "×": "x", "·": "*", "²": "^2", "³": "^3",
-                        "σ": "sigma", "α": "alpha", "→": "->", "–": "-", "—": "-"})
-
-
-def overlay_text(text: str) -> str:
-    """`text` in the printable ASCII the overlay's font covers (others become '?')."""
-    return text.translate(_ASCII).encode("ascii", "replace").decode("ascii")
 
 
 class ViewerApp:
@@ -249,7 +239,7 @@ class ViewerApp:
         if change.scene is None:
             print(f"beamviz: warning: the scene file was not reloaded: {change.error}",
                   file=sys.stderr)
-            self.controller.reload_failed(overlay_text(change.error))
+            self.controller.reload_failed(printable(change.error))
             return
         self.controller.reload(change.scene, change.sha256)
 
@@ -264,7 +254,7 @@ class ViewerApp:
         try:
             result = self.worker.take()
         except SceneRejectedError as err:
-            if not c.reload_rejected(overlay_text(str(err))):
+            if not c.reload_rejected(printable(str(err))):
                 raise  # the scene the viewer started on: an input error, as from the CLI
             print(f"beamviz: warning: the scene file was not reloaded: {err}", file=sys.stderr)
             self._dirty = True

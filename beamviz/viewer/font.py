@@ -82,6 +82,16 @@ class FontAtlas:
         return pen
 
 
+#: Letters the atlas lacks that the loader's messages use.
+_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "×": "x", "·": "*", "²": "^2", "³": "^3",
+                        "σ": "sigma", "α": "alpha", "→": "->", "–": "-", "—": "-"})
+
+
+def printable(text: str) -> str:
+    """`text` in the printable ASCII the atlas covers (what it cannot spell becomes '?')."""
+    return text.translate(_ASCII).encode("ascii", "replace").decode("ascii")
+
+
 def _load_font(size: int) -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
     try:
         return ImageFont.load_default(size=size)  # FreeType build of Pillow >= 10.1

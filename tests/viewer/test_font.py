@@ -35,3 +35,10 @@ def test_layout_advances_and_tabs() -> None:
     assert tabbed[1][0] == 100.0 - PAD
     assert atlas.width("a\tb", (100.0,)) == 100.0 + atlas.advances[ord("b") - 32]
     assert atlas.line_height >= 10
+
+
+def test_printable_spells_the_loaders_symbols_in_ascii() -> None:
+    from beamviz.viewer.font import printable
+
+    assert printable("g must be ≥ 0 and < 1, σ_s × 2") == "g must be >= 0 and < 1, sigma_s x 2"
+    assert printable("naïve") == "na?ve"
