@@ -218,7 +218,11 @@ def test_overlay_screenshot_has_text(viewer) -> None:
         {"after_pass": 2, "screenshot": "overlay.png"},
         {"after_pass": 2, "key": "O"},
         {"after_pass": 2, "screenshot": "bare.png"},
-        {"after_pass": 2, "quit": True},
+        {"after_pass": 2, "resize": [256, 120]},
+        {"after_pass": 1, "screenshot": "small-bare.png"},
+        {"after_pass": 1, "key": "O"},
+        {"after_pass": 1, "screenshot": "small.png"},
+        {"after_pass": 1, "quit": True},
     ])
     shot = np.asarray(Image.open(run.save_dir / "overlay.png").convert("RGB"))
     bare = np.asarray(Image.open(run.save_dir / "bare.png").convert("RGB"))
@@ -243,27 +247,18 @@ def test_overlay_screenshot_has_text(viewer) -> None:
     assert plain.max() > TEXT_LEVEL  # the bright cone is there, under the panel
     assert shown.mean() < 0.5 * plain.mean()
 
-
-def test_overlay_after_a_resize_to_a_small_window_drops_whole_lines(viewer) -> None:
-    run = viewer([
-        {"after_pass": 1, "resize": [256, 120]},
-        {"after_pass": 1, "key": "H"},
-        {"after_pass": 1, "screenshot": "small.png"},
-        {"after_pass": 1, "key": "O"},
-        {"after_pass": 1, "screenshot": "bare.png"},
-        {"after_pass": 1, "quit": True},
-    ])
-    shot = np.asarray(Image.open(run.save_dir / "small.png").convert("RGB"))
-    bare = np.asarray(Image.open(run.save_dir / "bare.png").convert("RGB"))
-    assert shot.shape == bare.shape == (120, 256, 3)
-    # Five 17-pixel lines fit between the margins and paddings (the long ones wrapped), in
-    # one panel from (6, 6) to at most (250, 101); the help panel finds no room below it.
+    # After a resize to a small window: five 17-pixel lines fit between the margins and
+    # paddings (the long ones wrapped), in one panel from (6, 6) to at most (250, 101); the
+    # help panel finds no room below it, and nothing is drawn outside the panel.
+    small = np.asarray(Image.open(run.save_dir / "small.png").convert("RGB"))
+    small_bare = np.asarray(Image.open(run.save_dir / "small-bare.png").convert("RGB"))
+    assert small.shape == small_bare.shape == (120, 256, 3)
     rows = (120 - 2 * MARGIN - 2 * PADDING) // 17
     bottom = MARGIN + rows * 17 + 2 * PADDING
     assert (rows, bottom) == (5, 101)
-    assert _text_rows(_text_mask(shot, (8, 8, 248, bottom - 2))) == rows
-    np.testing.assert_array_equal(shot[bottom:], bare[bottom:])
-    np.testing.assert_array_equal(shot[:, 256 - MARGIN:], bare[:, 256 - MARGIN:])
+    assert _text_rows(_text_mask(small, (8, 8, 248, bottom - 2))) == rows
+    np.testing.assert_array_equal(small[bottom:], small_bare[bottom:])
+    np.testing.assert_array_equal(small[:, 256 - MARGIN:], small_bare[:, 256 - MARGIN:])
 
 
 def test_live_reload_restarts_on_an_edit_and_keeps_the_scene_on_a_broken_one(
