@@ -18,11 +18,13 @@ def test_every_action_parses() -> None:
         '{"after_pass": 2, "resize": [320, 240]}',
         '{"after_pass": 2, "screenshot": "a.png"}',
         '{"after_pass": 2, "dump": "state.json"}',
+        '{"after_pass": 2, "write_scene": "edit.toml"}',
         '{"after_pass": 4, "close": true}',
         '{"after_pass": 5, "quit": true}',
     ]))
     assert [e.action for e in events] == ["key", "key", "mouse_drag", "scroll", "resize",
-                                          "screenshot", "dump", "close", "quit"]
+                                          "screenshot", "dump", "write_scene", "close",
+                                          "quit"]
     assert events[0].value == "S" and events[0].line == 3
     assert events[1].value == "E" and events[1].mods == {"shift"}
     assert events[2].value == (10.0, -4.5) and events[2].button == "right"
@@ -42,6 +44,7 @@ def test_every_action_parses() -> None:
     ('{"mouse_drag": [1, 2], "button": "fourth"}', "button must be"),
     ('{"resize": [0, 10]}', "positive integers"),
     ('{"screenshot": "/abs.png"}', "relative"),
+    ('{"write_scene": 3}', "relative"),
     ('{"quit": false}', "must be true"),
     ('[1, 2]', "JSON object"),
     ('{"key": ', "Expecting value"),
