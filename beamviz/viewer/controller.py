@@ -131,8 +131,6 @@ class Progress:
     beams_total: int = 0
     radius: float = 0.0  # radius of the newest accumulated pass, m
     started: float = field(default_factory=time.perf_counter)
-    first_pass_at: float | None = None
-    last_pass_at: float | None = None
     dropped_pixels: int = 0
     dropped_beams: int = 0
     #: (finished at, main-thread seconds, shoot seconds) of the passes of the last
@@ -365,9 +363,6 @@ class ViewerController:
         p.recent.append((now, main, timing.shoot))
         while len(p.recent) > 2 and p.recent[0][0] < now - RATE_WINDOW_S:
             p.recent.popleft()
-        if p.first_pass_at is None:
-            p.first_pass_at = now
-        p.last_pass_at = now
         p.passes = pass_index
         p.photons_per_pass = photons
         p.beams_last = beams
