@@ -580,7 +580,7 @@ def _aim_directional(ctx: _Import) -> None:
                                             "power": 0}], "shape": [shape]},
                                 source=ctx.source, base_dir=ctx.out_dir).shapes[0]
         corners.append(geometry.triangulate(model, ctx.out_dir, source=ctx.source,
-                                            key=f"shape[{i}]").reshape(-1, 3))
+                                            key=f"shape[{i}]").triangles.reshape(-1, 3))
     if not corners:
         raise ctx.error("emitter", "a directional light needs shapes to light")
     points = np.concatenate(corners)

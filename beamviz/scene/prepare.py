@@ -156,6 +156,7 @@ class PreparedScene:
     lights: LightTable
     triangles: np.ndarray  # (T, 3, 3) float64 corners
     triangle_normal: np.ndarray  # (T, 3) unit geometric normal (points to the front side)
+    vertex_normal: np.ndarray  # (T, 3, 3) unit shading normal at each corner, front side
     triangle_surface: np.ndarray  # (T,) surface index
     bounds: tuple[np.ndarray, np.ndarray]  # world AABB of geometry, lights and camera
     ray_epsilon: float  # offset for rays leaving a surface, m
@@ -176,6 +177,14 @@ class PreparedScene:
         SURFACE_RADIUS_FRACTION × the extent (the diagonal of the scene's bounds)."""
         r = self.settings.surface_radius
         return float(r) if r is not None else SURFACE_RADIUS_FRACTION * (self.extent or 1.0)
+
+    def shading_normal(self, triangle: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Unit shading normals (N, 3) at `points` (N, 3) on triangles `triangle` (N,): the
+        corner normals interpolated there (`geometry.interpolate_normals`), on the side the
+        geometric normal points to."""
+        return geometry.interpolate_normals(self.triangles[triangle],
+                                            self.vertex_normal[triangle],
+                                            self.triangle_normal[triangle], points)
 
     def medium_at(self, points: np.ndarray) -> np.ndarray:
         """Medium id (N,) at each point (N, 3): the side of the first surface hit along a
@@ -321,9 +330,10 @@ def prepare(scene: m.Scene, *, reuse: PreparedScene | None = None) -> PreparedSc
     names = {name: i for i, name in enumerate(media.names)}
     base_dir = Path(scene.base_dir)
 
-    tri_chunks, surface_rows = [], []
+    tri_chunks, normal_chunks, surface_rows = [], [], []
     for i, shape in enumerate(scene.shapes):
-        tris = geometry.triangulate(shape, base_dir, source=scene.source, key=f"shape[{i}]")
+        tris, corner_normals = geometry.triangulate(shape, base_dir, source=scene.source,
+                                                    key=f"shape[{i}]")
         centre = 0.5 * (tris.reshape(-1, 3).min(0) + tris.reshape(-1, 3).max(0))
         outside = _containing_box_medium(scene, centre)
         # Sphere and box solids are closed; a mesh is closed only if watertight. An open
@@ -342,17 +352,22 @@ def prepare(scene: m.Scene, *, reuse: PreparedScene | None = None) -> PreparedSc
         surface_rows.append((_KIND[type(mat)], albedo, ior, outside, inside, f"shape[{i}]",
                              VACUUM))
         tri_chunks.append(tris)
+        normal_chunks.append(corner_normals)
     for i, md in enumerate(scene.media):
         if md.box is not None:
-            tri_chunks.append(geometry.box_triangles(md.box.min, md.box.max))
+            box = geometry.box_triangles(md.box.min, md.box.max)
+            tri_chunks.append(box.triangles)
+            normal_chunks.append(box.normals)
             surface_rows.append((NULL, (0.0, 0.0, 0.0), 1.0, VACUUM, i, f"medium[{i}].box", i))
 
     triangles = np.concatenate(tri_chunks) if tri_chunks else np.zeros((0, 3, 3))
     tri_surface = np.concatenate(
         [np.full(len(c), s) for s, c in enumerate(tri_chunks)]) if tri_chunks else np.zeros(0, int)
+    corner_normals = np.concatenate(normal_chunks) if normal_chunks else np.zeros((0, 3, 3))
     normals, area = geometry.triangle_normals(triangles)
     keep = area > 0  # degenerate triangles cannot be hit and have no normal
     triangles, normals, tri_surface = triangles[keep], normals[keep], tri_surface[keep]
+    corner_normals = corner_normals[keep]
 
     col = list(zip(*surface_rows, strict=True)) if surface_rows else [[]] * 7
     surfaces = SurfaceTable(
@@ -365,7 +380,8 @@ def prepare(scene: m.Scene, *, reuse: PreparedScene | None = None) -> PreparedSc
     world = PreparedScene(
         scene=scene, camera=PinholeCamera.from_scene(scene.camera, scene.film), media=media,
         surfaces=surfaces, lights=_light_table(scene), triangles=triangles,
-        triangle_normal=normals, triangle_surface=tri_surface, bounds=(np.zeros(3),) * 2,
+        triangle_normal=normals, vertex_normal=corner_normals, triangle_surface=tri_surface,
+        bounds=(np.zeros(3),) * 2,
         ray_epsilon=0.0, camera_medium=VACUUM, engine=RayEngine(triangles),
     )
     return _place_view(world, scene)

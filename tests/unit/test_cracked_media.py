@@ -62,6 +62,7 @@ def _without_top(prepared):
     assert top.sum() == 2
     return replace(prepared, triangles=prepared.triangles[keep],
                    triangle_normal=prepared.triangle_normal[keep],
+                   vertex_normal=prepared.vertex_normal[keep],
                    triangle_surface=prepared.triangle_surface[keep],
                    engine=RayEngine(prepared.triangles[keep]))
 
@@ -121,7 +122,7 @@ def test_grid_path_through_a_crack_stops_tracking_at_the_box(tmp_path):
 
 
 def _cube_obj(folder) -> str:
-    tris = geometry.box_triangles(LO, HI)
+    tris = geometry.box_triangles(LO, HI).triangles
     lines = [f"v {x} {y} {z}" for x, y, z in tris.reshape(-1, 3)]
     lines += [f"f {3 * i + 1} {3 * i + 2} {3 * i + 3}" for i in range(len(tris))]
     (folder / "cube.obj").write_text("\n".join(lines) + "\n")
