@@ -167,7 +167,7 @@ SURFACE_PHOTON_DTYPE = np.dtype([
     ("position", np.float64, 3),   # hit point on the surface, world space, m
     ("normal", np.float64, 3),     # unit geometric normal turned toward the arriving photon
     ("direction", np.float64, 3),  # unit travel direction arriving at the surface
-    ("power", np.float64, 3),      # incident flux (before the albedo), W
+    ("power", np.float64, 3),      # incident flux (before the albedo) × |wi·n_s|/|wi·n_g|, W
     ("surface", np.int32),         # surface id (row of the prepared surface table)
     ("bounce", np.int32),          # scattering events before the hit (≥ 1)
 ])

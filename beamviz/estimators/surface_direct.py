@@ -4,6 +4,11 @@ L = (albedo/π) Σ_lights E_light(x) V(x) Tr(light→x), then × Tr(eye→x) by 
 E = I cos/d² for point and spot lights (I = Φ/4π or Φ/(2π(1-cos θ_max)) inside the cone) and
 E = irradiance·cos for a directional light inside its aperture cylinder. Indirect surface
 light is not part of this estimate (it arrives with surface photons).
+
+The cosine is the shading normal's (the interpolated corner normals, as pbrt and Mitsuba
+evaluate a BSDF); the geometric normal decides the side: a light behind the surface, or
+below its shading hemisphere, gives nothing, and the shadow ray starts off the geometric
+surface on the viewer's side (docs/estimators.md, "Shading normals").
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle
     normal = prepared.triangle_normal[tri]
     front = np.einsum("nc,nc->n", normal, view_dir[idx]) < 0
     n_f = np.where(front[:, None], normal, -normal)
+    shading = prepared.shading_normal(tri, hit_point[idx])
+    ns_f = np.where(front[:, None], shading, -shading)  # same side as n_f (interpolate_normals)
     s = prepared.triangle_surface[tri]
     side_medium = np.where(front, prepared.surfaces.front_medium[s],
                            prepared.surfaces.back_medium[s])
@@ -64,8 +71,8 @@ def direct_radiance(prepared: PreparedScene, hit_point: np.ndarray, hit_triangle
                 inside &= (-to_light @ lights.direction[li]) >= lights.cos_max[li]
             falloff = 1.0 / np.maximum(dist, 1e-300) ** 2
             intensity = lights.intensity[li]
-        cos = np.einsum("nc,nc->n", n_f, to_light)
-        lit = inside & (cos > 0)
+        cos = np.einsum("nc,nc->n", ns_f, to_light)
+        lit = inside & (cos > 0) & (np.einsum("nc,nc->n", n_f, to_light) > 0)
         if not lit.any():
             continue
         k = np.flatnonzero(lit)

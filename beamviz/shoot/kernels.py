@@ -273,15 +273,54 @@ def _dot(a, i, b0, b1, b2):
 
 
 @_jit
+def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
+    """The shading normal of triangle k at point p, as `geometry.interpolate_normals`
+    (clipped barycentric weights, the geometric normal n where the mix is not on its side)."""
+    c = vertex_normal[k]
+    if (c[0, 0] == c[1, 0] == c[2, 0] and c[0, 1] == c[1, 1] == c[2, 1]
+            and c[0, 2] == c[1, 2] == c[2, 2]):
+        if c[0, 0] * n0 + c[0, 1] * n1 + c[0, 2] * n2 <= 0:
+            return n0, n1, n2
+        return c[0, 0], c[0, 1], c[0, 2]
+    a = triangles[k, 0]
+    e10, e11, e12 = triangles[k, 1, 0] - a[0], triangles[k, 1, 1] - a[1], triangles[k, 1, 2] - a[2]
+    e20, e21, e22 = triangles[k, 2, 0] - a[0], triangles[k, 2, 1] - a[1], triangles[k, 2, 2] - a[2]
+    v0, v1, v2 = p0 - a[0], p1 - a[1], p2 - a[2]
+    d00 = e10 * e10 + e11 * e11 + e12 * e12
+    d01 = e10 * e20 + e11 * e21 + e12 * e22
+    d11 = e20 * e20 + e21 * e21 + e22 * e22
+    d20 = v0 * e10 + v1 * e11 + v2 * e12
+    d21 = v0 * e20 + v1 * e21 + v2 * e22
+    denom = d00 * d11 - d01 * d01
+    w1 = max((d11 * d20 - d01 * d21) / denom, 0.0)
+    w2 = max((d00 * d21 - d01 * d20) / denom, 0.0)
+    w0 = max(1.0 - w1 - w2, 0.0)
+    m0 = w0 * vertex_normal[k, 0, 0] + w1 * vertex_normal[k, 1, 0] + w2 * vertex_normal[k, 2, 0]
+    m1 = w0 * vertex_normal[k, 0, 1] + w1 * vertex_normal[k, 1, 1] + w2 * vertex_normal[k, 2, 1]
+    m2 = w0 * vertex_normal[k, 0, 2] + w1 * vertex_normal[k, 1, 2] + w2 * vertex_normal[k, 2, 2]
+    if m0 * n0 + m1 * n1 + m2 * n2 <= 0:
+        return n0, n1, n2
+    length = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    return m0 / length, m1 / length, m2 / length
+
+
+@_jit
 def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
-                 triangle_surface, triangle_normal, kind, albedo, ior, eps, store_photons,
-                 crossed, to_front, ledger, ph_pos, ph_normal, ph_dir, ph_power, ph_surface,
-                 ph_bounce):
-    """Scatter or cross each path with state AT_SURFACE at its hit (as
-    `shooter._surface_interaction`): `crossed` paths take the medium behind the surface
-    (`to_front`: travelling towards the side the normal points to), found by the caller.
-    Sets state COLLIDED for a scattering event (any non-NULL surface). Returns the number of
-    surface photons stored (from `lo` on)."""
+                 triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
+                 ior, eps, store_photons, crossed, to_front, ledger, ph_pos, ph_normal, ph_dir,
+                 ph_power, ph_surface, ph_bounce):
+    """Scatter or cross each path with state AT_SURFACE at its hit: `crossed` paths take the
+    medium behind the surface (`to_front`: travelling towards the side the normal points
+    to), found by the caller. Sets state COLLIDED for a scattering event (any non-NULL
+    surface). Returns the number of surface photons stored (from `lo` on).
+
+    A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997 §5.3, eq. 5.19;
+    docs/estimators.md "Shading normals"): directions are drawn ∝ cos about the shading
+    normal n_s, and the weight is albedo · (|wi·n_s|/|wi·n_g|) · (|wo·n_g|/|wo·n_s|), wi
+    toward the light, wo the new direction. The first factor, which turns the flux that
+    crossed the geometric surface into the flux the shading frame receives, is also in the
+    stored photon's power. A path that arrives below the shading hemisphere, or would leave
+    below the geometric surface, is absorbed (no light through the surface)."""
     nph = lo
     for i in range(lo, hi):
         crossed[i] = False
@@ -301,20 +340,37 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
         if kd == NULL:
             cross = True
         elif kd == DIFFUSE:
-            if store_photons and bounce[i] >= 1:
+            s0, s1, s2 = _shading_normal(triangles, vertex_normal, k, h0, h1, h2, n0, n1, n2)
+            s0, s1, s2 = s0 * sign, s1 * sign, s2 * sign  # on the arrival side, as f
+            # A flat triangle's shading normal is its geometric one, bit for bit, and both
+            # ratios are 1: skipping them keeps flat surfaces' paths what they always were.
+            flat = s0 == f0 and s1 == f1 and s2 == f2
+            cos_in_g = -(w0 * f0 + w1 * f1 + w2 * f2)
+            cos_in_s = -(w0 * s0 + w1 * s1 + w2 * s2)
+            arrive = 1.0 if flat else (cos_in_s / cos_in_g if cos_in_s > 0 else 0.0)
+            if store_photons and bounce[i] >= 1 and arrive > 0:
                 ph_pos[nph, 0], ph_pos[nph, 1], ph_pos[nph, 2] = h0, h1, h2
                 ph_normal[nph, 0], ph_normal[nph, 1], ph_normal[nph, 2] = f0, f1, f2
                 ph_dir[nph, 0], ph_dir[nph, 1], ph_dir[nph, 2] = w0, w1, w2
                 for c in range(3):
-                    ph_power[nph, c] = power[i, c]
+                    ph_power[nph, c] = power[i, c] * arrive
                 ph_surface[nph] = surf
                 ph_bounce[nph] = bounce[i]
                 nph += 1
+            cos_out_s = math.sqrt(u[i, 2])
+            _around(dirs, i, s0, s1, s2, cos_out_s, TWO_PI * u[i, 3])
+            cos_out_g = _dot(dirs, i, f0, f1, f2)
+            leave = 1.0
+            if not flat:
+                leave = cos_out_g / cos_out_s if cos_out_g > 0 and cos_out_s > 0 else 0.0
             for c in range(3):
                 old = power[i, c]
-                power[i, c] = old * albedo[surf, c]
-                _book(ledger, chunk, L_SURFACE, c, old * (1.0 - albedo[surf, c]))
-            _around(dirs, i, f0, f1, f2, math.sqrt(u[i, 2]), TWO_PI * u[i, 3])
+                if flat:
+                    power[i, c] = old * albedo[surf, c]
+                    _book(ledger, chunk, L_SURFACE, c, old * (1.0 - albedo[surf, c]))
+                else:
+                    power[i, c] = old * albedo[surf, c] * (arrive * leave)
+                    _book(ledger, chunk, L_SURFACE, c, old - power[i, c])
         elif kd == MIRROR:
             k2 = 2.0 * (w0 * f0 + w1 * f1 + w2 * f2)
             dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * f0, w1 - k2 * f1, w2 - k2 * f2

@@ -58,7 +58,9 @@ def shooter_threads() -> int:
 @dataclass
 class EnergyLedger:
     """Where a pass's emitted flux went, per channel (W). Roulette books the net power that
-    Russian roulette removed (killed minus the survivors' boost): zero on average."""
+    Russian roulette removed (killed minus the survivors' boost): zero on average. Surface
+    absorption is the net power a bounce removed: a diffuse bounce off a smooth surface can
+    add a little (the shading-normal ratios, docs/estimators.md)."""
 
     emitted: np.ndarray = field(default_factory=lambda: np.zeros(3))
     absorbed_medium: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -230,6 +232,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     ior = np.ascontiguousarray(stab.ior, float)
     triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
     triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
+    triangles = np.ascontiguousarray(prepared.triangles, float)
+    vertex_normal = np.ascontiguousarray(prepared.vertex_normal, float)
     eps = prepared.ray_epsilon
     # What PreparedScene.medium_across reads, for kernels.cross_media.
     front_medium = np.ascontiguousarray(stab.front_medium, np.int64)
@@ -316,8 +320,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
                 store_points, state, ledger_rows, *beam_columns, *out.point)
             n_photons = kernels.surface_step(
                 lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
-                triangle_surface, triangle_normal, kind, albedo, ior, eps,
-                store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
+                triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
+                ior, eps, store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
             # Crossing a surface puts the path in the medium on its far side.
             kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
                                 front_medium, back_medium, box_of, has_box, box_min,
