@@ -9,6 +9,8 @@
 //   TriangleRecord     normal: unit geometric normal (front side), world axes
 //                      kind:   NULL / DIFFUSE / MIRROR / DIELECTRIC code of its surface
 //                      albedo: diffuse albedo (rgb), 0 for other kinds
+//                      normal_a, normal_b, normal_c: unit shading normals at its three
+//                              corners, front side (PreparedScene.vertex_normal)
 //   surface_pixel_ray(frag_xy) -> unit direction of the pixel ray through window position
 //                      frag_xy (gl_FragCoord.xy), eye-relative world axes, rebuilt exactly
 //                      like beamviz/camera.py pixel_directions (and passes/beams.glsl).
@@ -48,12 +50,18 @@
 #define SHADOW_BIAS_RELATIVE 1e-5
 #endif
 
-// std430: vec3 + int, vec3 + float -> 32 bytes (surfaces.py TRIANGLE_RECORD_DTYPE).
+// std430: vec3 + int, then four vec3 + float -> 80 bytes (surfaces.py TRIANGLE_RECORD_DTYPE).
 struct TriangleRecord {
     vec3 normal;
     int kind;
     vec3 albedo;
     float pad0;
+    vec3 normal_a;
+    float pad1;
+    vec3 normal_b;
+    float pad2;
+    vec3 normal_c;
+    float pad3;
 };
 
 layout(std430, binding = TRIANGLE_BINDING) readonly buffer TriangleBlock {

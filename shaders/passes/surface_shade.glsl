@@ -5,9 +5,12 @@
 //   L = albedo / pi * sum_lights E V Tr_light,  times Tr_camera = exp(-tau_camera(t)),
 //   E = I cos / d^2 (point; spot inside its cone, -to_light . axis >= cos_max), or
 //   E = irradiance cos (directional, inside its aperture cylinder: along > 0, radial <= R),
-// with cos taken against the normal turned toward the viewer (surfaces are two-sided), every
-// light term evaluated at the surface point pushed u_ray_epsilon off the surface on the
-// viewer's side (the CPU's shadow-ray origin), V from the shadow maps (shadow_lookup.glsl)
+// with cos taken against the shading normal turned toward the viewer (surfaces are
+// two-sided; shading_normal below), a light counted only where it is on the viewer's side
+// of the geometric normal too, every light term evaluated at the surface point pushed
+// u_ray_epsilon off the geometric surface on the viewer's side (the CPU's shadow-ray
+// origin), V from the shadow maps (shadow_lookup.glsl, its slope bias from the geometric
+// cosine: the receiver's plane is the triangle's)
 // and Tr_light analytic through the media regions (surface_media.glsl) over the shadow
 // ray's length d - u_ray_epsilon. The surface point is w_c t: on the pixel ray, at the
 // distance the visibility pass found, as the CPU's cam.position + direction * end_t.
@@ -15,8 +18,16 @@
 //
 //   out_radiance  rgb: radiance [W/(m^2 sr)]; a: 1 where a surface is seen, else 0.
 //
+//
+//   shading_normal(tri, p) -> the unit shading normal of triangle tri at eye-relative point
+//       p, as beamviz/scene/geometry.py interpolate_normals: the corner normals mixed by
+//       p's barycentric weights (clipped to the triangle), the corners' own normal where
+//       all three agree (a flat triangle), the geometric normal where the mix is not on
+//       its side. The weights come from the eye-relative corners in vertex_positions (the
+//       visibility pass's vertex buffer, 9 floats a triangle).
+//
 // Defines: LIGHT_COUNT, REGION_COUNT (0 = no media), the bindings and units (see the
-// includes), KIND_DIFFUSE, LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL.
+// includes), VERTEX_BINDING, KIND_DIFFUSE, LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL.
 
 #if defined VERTEX_SHADER
 
@@ -46,7 +57,40 @@ layout(binding = TRIANGLE_UNIT) uniform sampler2D u_triangle;  // r: its triangl
 uniform float u_triangle_count;  // triangles uploaded; u_triangle >= this: no surface
 uniform float u_ray_epsilon;     // the scene's ray offset off surfaces [m]
 
+layout(std430, binding = VERTEX_BINDING) readonly buffer VertexBlock {
+    float vertex_positions[];  // eye-relative corners, (x, y, z) x 3 per triangle [m]
+};
+
 out vec4 out_radiance;
+
+vec3 triangle_corner(int tri, int k) {
+    int base = 9 * tri + 3 * k;
+    return vec3(vertex_positions[base], vertex_positions[base + 1], vertex_positions[base + 2]);
+}
+
+vec3 shading_normal(int tri, vec3 p) {
+    TriangleRecord record = triangles[tri];
+    vec3 mixed;
+    if (record.normal_a == record.normal_b && record.normal_a == record.normal_c) {
+        mixed = record.normal_a;
+    } else {
+        vec3 a = triangle_corner(tri, 0);
+        vec3 e1 = triangle_corner(tri, 1) - a;
+        vec3 e2 = triangle_corner(tri, 2) - a;
+        vec3 v = p - a;
+        float d00 = dot(e1, e1);
+        float d01 = dot(e1, e2);
+        float d11 = dot(e2, e2);
+        float d20 = dot(v, e1);
+        float d21 = dot(v, e2);
+        float denom = d00 * d11 - d01 * d01;
+        float w1 = max(safe_div(d11 * d20 - d01 * d21, denom), 0.0);
+        float w2 = max(safe_div(d00 * d21 - d01 * d20, denom), 0.0);
+        float w0 = max(1.0 - w1 - w2, 0.0);
+        mixed = normalize(w0 * record.normal_a + w1 * record.normal_b + w2 * record.normal_c);
+    }
+    return dot(mixed, record.normal) > 0.0 ? mixed : record.normal;
+}
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
@@ -62,7 +106,10 @@ void main() {
     }
     float t = texelFetch(u_distance, texel, 0).r;
     vec3 w_c = surface_pixel_ray(gl_FragCoord.xy);
-    vec3 n_f = dot(record.normal, w_c) < 0.0 ? record.normal : -record.normal;
+    bool front = dot(record.normal, w_c) < 0.0;
+    vec3 n_f = front ? record.normal : -record.normal;
+    vec3 n_s = shading_normal(int(triangle), w_c * t);
+    vec3 ns_f = front ? n_s : -n_s;  // on n_f's side, as shading_normal keeps it
     vec3 origin = w_c * t + n_f * u_ray_epsilon;
 
     vec3 irradiance = vec3(0.0);
@@ -89,11 +136,12 @@ void main() {
             }
             falloff = inside ? 1.0 / (dist * dist) : 0.0;
         }
-        float cos_theta = dot(n_f, to_light);
-        if (!(inside && cos_theta > 0.0)) {
+        float cos_geometric = dot(n_f, to_light);
+        float cos_theta = dot(ns_f, to_light);
+        if (!(inside && cos_geometric > 0.0 && cos_theta > 0.0)) {
             continue;
         }
-        if (!shadow_visible(i, origin, dist, cos_theta)) {
+        if (!shadow_visible(i, origin, dist, cos_geometric)) {
             continue;
         }
 #if REGION_COUNT > 0

@@ -78,13 +78,21 @@ __all__ = [
 # Layouts shared with GLSL (STYLE.md rule 4): each mirrors one struct, padded as its block
 # layout requires; the bindings, units and codes reach GLSL as defines (see `_defines`).
 
-#: passes/surface_common.glsl TriangleRecord, std430 (SSBO TriangleBlock).
+#: passes/surface_common.glsl TriangleRecord, std430 (SSBO TriangleBlock): the geometric
+#: normal and the shading normals at the three corners (PreparedScene.vertex_normal).
 TRIANGLE_RECORD_DTYPE = np.dtype(
     {
-        "names": ["normal", "kind", "albedo"],
-        "formats": [(np.float32, 3), np.int32, (np.float32, 3)],
-        "offsets": [0, 12, 16],
-        "itemsize": 32,
+        "names": ["normal", "kind", "albedo", "normal_a", "normal_b", "normal_c"],
+        "formats": [
+            (np.float32, 3),
+            np.int32,
+            (np.float32, 3),
+            (np.float32, 3),
+            (np.float32, 3),
+            (np.float32, 3),
+        ],
+        "offsets": [0, 12, 16, 32, 48, 64],
+        "itemsize": 80,
     }
 )
 
@@ -150,7 +158,7 @@ REGION_RECORD_DTYPE = np.dtype(
 PLANE_DTYPE = np.dtype([("normal", np.float32, 3), ("offset", np.float32)])
 
 POSITION_LOCATION = 0
-TRIANGLE_BINDING, PLANE_BINDING = 0, 1  # shader storage blocks
+TRIANGLE_BINDING, PLANE_BINDING, VERTEX_BINDING = 0, 1, 2  # shader storage blocks
 LIGHT_BINDING, REGION_BINDING = 0, 1  # uniform blocks
 DISTANCE_UNIT, TRIANGLE_UNIT, CAMERA_DEPTH_UNIT, GRID_DEPTH_UNIT, SHADOW_UNIT = 0, 1, 2, 3, 4
 # Light-space grid maps follow the shadow maps' units: LIGHT_DEPTH_UNIT = SHADOW_UNIT + lights.
@@ -720,6 +728,9 @@ class SurfacePass:
         records["normal"][: self.triangle_count] = prepared.triangle_normal[visible]
         records["kind"][: self.triangle_count] = prepared.surfaces.kind[surface]
         records["albedo"][: self.triangle_count] = prepared.surfaces.albedo[surface]
+        corner_normals = prepared.vertex_normal[visible]
+        for corner, name in enumerate(("normal_a", "normal_b", "normal_c")):
+            records[name][: self.triangle_count] = corner_normals[:, corner]
         self.triangle_records = ctx.buffer(records.tobytes())
         if self.triangle_count:
             lo = self.triangles.reshape(-1, 3).min(0)
@@ -825,6 +836,7 @@ class SurfacePass:
             "POSITION_LOCATION": POSITION_LOCATION,
             "TRIANGLE_BINDING": TRIANGLE_BINDING,
             "PLANE_BINDING": PLANE_BINDING,
+            "VERTEX_BINDING": VERTEX_BINDING,
             "LIGHT_BINDING": LIGHT_BINDING,
             "REGION_BINDING": REGION_BINDING,
             "DISTANCE_UNIT": DISTANCE_UNIT,
@@ -974,6 +986,9 @@ class SurfacePass:
             self.region_block.bind_to_uniform_block(REGION_BINDING)
             self.planes.bind_to_storage_buffer(PLANE_BINDING)
         self.triangle_records.bind_to_storage_buffer(TRIANGLE_BINDING)
+        # The eye-relative corners, for the barycentric weights of the shading normal.
+        assert self.positions is not None, "draw_visibility uploads them"
+        self.positions.bind_to_storage_buffer(VERTEX_BINDING)
         self.distance.use(DISTANCE_UNIT)
         self.triangle_index.use(TRIANGLE_UNIT)
         camera_textures.bind_depth(CAMERA_DEPTH_UNIT)
