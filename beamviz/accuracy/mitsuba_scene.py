@@ -32,7 +32,9 @@ The mapping, and why each piece is exact:
   voxels, as beamviz's does (the two agree to float32 rounding, checked by
   tests/reference/test_mitsuba_scene.py).
 - **Surfaces.** Quads are `rectangle`s, spheres `sphere`s, boxes `cube`s, meshes the same
-  triangles beamviz uses (a PLY written at load time). Diffuse and mirror BSDFs are wrapped in
+  triangles beamviz uses (a PLY written at load time), a diffuse mesh with beamviz's shading
+  normals at its corners (`mesh_normals`), any other with flat ones, as beamviz shades
+  them (docs/estimators.md, "Shading normals"). Diffuse and mirror BSDFs are wrapped in
   `twosided` (beamviz surfaces are two-sided; Mitsuba's are one-sided), dielectrics are
   `dielectric` with `int_ior = ior`, `ext_ior = 1`. Every shape gets the interior and exterior
   media that beamviz's `prepare` assigns to its two sides (a shape standing in fog must name
@@ -74,7 +76,7 @@ from beamviz.scene import model as m
 from beamviz.scene.geometry import look_at_matrix
 from beamviz.scene.prepare import VACUUM, PreparedScene
 
-CONVERTER_VERSION = 1  # bump when the mapping changes, so cached references are re-rendered
+CONVERTER_VERSION = 2  # bump when the mapping changes, so cached references are re-rendered
 
 
 class UnsupportedFeatureError(SceneError):
@@ -99,6 +101,8 @@ class MitsubaSpec:
         "__mesh__": k}`` (index into `meshes`) and density grids as ``{"__volume__": k}``
         (index into `volumes`), so it is JSON-able and hashable.
     meshes : (T, 3, 3) float64 triangles of the mesh shapes.
+    mesh_normals : per mesh, (T, 3, 3) float64 shading normals at its corners, or None for
+        flat normals (all flat where empty).
     volumes : (nx, ny, nz) float32 density grids of the grid media.
     max_depth : the integrator's depth (also inside `scene`).
     notes : known differences from beamviz accepted for this scene (empty when exact).
@@ -109,6 +113,7 @@ class MitsubaSpec:
     max_depth: int
     notes: tuple[str, ...]
     volumes: tuple[np.ndarray, ...] = ()
+    mesh_normals: tuple[np.ndarray | None, ...] = ()
 
     def fingerprint(self, **extra: Any) -> str:
         """SHA-256 of the description, the mesh triangles, the converter version and `extra`
@@ -118,6 +123,9 @@ class MitsubaSpec:
                                   "extra": extra}, sort_keys=True).encode())
         for tris in self.meshes:
             digest.update(np.ascontiguousarray(tris, np.float64).tobytes())
+        for normals in self.mesh_normals:
+            if normals is not None:
+                digest.update(np.ascontiguousarray(normals, np.float64).tobytes())
         for grid in self.volumes:
             digest.update(repr(grid.shape).encode())
             digest.update(np.ascontiguousarray(grid, np.float32).tobytes())
@@ -126,7 +134,8 @@ class MitsubaSpec:
     def with_sampler(self, spp: int) -> MitsubaSpec:
         scene = json.loads(json.dumps(self.scene))
         scene["sensor"]["sampler"]["sample_count"] = int(spp)
-        return MitsubaSpec(scene, self.meshes, self.max_depth, self.notes, self.volumes)
+        return MitsubaSpec(scene, self.meshes, self.max_depth, self.notes, self.volumes,
+                           self.mesh_normals)
 
     def to_dict(self, workdir: str | Path) -> dict[str, Any]:
         """The `mi.load_dict` dictionary (Mitsuba's variant must be set); mesh PLY files are
@@ -141,7 +150,9 @@ class MitsubaSpec:
                     return mi.ScalarTransform4f(np.asarray(node["__matrix__"], float))
                 if "__mesh__" in node:
                     path = workdir / f"mesh{node['__mesh__']}.ply"
-                    write_ply(path, self.meshes[node["__mesh__"]])
+                    k = node["__mesh__"]
+                    normals = self.mesh_normals[k] if self.mesh_normals else None
+                    write_ply(path, self.meshes[k], normals)
                     rest = {k: build(v) for k, v in node.items() if k != "__mesh__"}
                     return {**rest, "filename": str(path)}
                 if "__volume__" in node:
@@ -159,12 +170,17 @@ class MitsubaSpec:
         return mi.load_dict(self.to_dict(workdir))
 
 
-def write_ply(path: Path, triangles: np.ndarray) -> None:
-    """Binary little-endian PLY of unshared triangles (T, 3, 3) (flat normals in Mitsuba)."""
+def write_ply(path: Path, triangles: np.ndarray, normals: np.ndarray | None = None) -> None:
+    """Binary little-endian PLY of unshared triangles (T, 3, 3), with the vertex normals
+    (T, 3, 3) at their corners when given (flat normals in Mitsuba without)."""
     tris = np.asarray(triangles, np.float32).reshape(-1, 3)
     n_faces = len(tris) // 3
+    columns = "property float x\nproperty float y\nproperty float z\n"
+    if normals is not None:
+        columns += "property float nx\nproperty float ny\nproperty float nz\n"
+        tris = np.concatenate([tris, np.asarray(normals, np.float32).reshape(-1, 3)], axis=1)
     header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(tris)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
+              f"{columns}"
               f"element face {n_faces}\nproperty list uchar int vertex_indices\nend_header\n")
     faces = np.zeros(n_faces, dtype=[("n", "u1"), ("v", "<i4", (3,))])
     faces["n"] = 3
@@ -196,7 +212,7 @@ def _bsdf(material: m.Material) -> dict[str, Any]:
 
 
 def _geometry(shape: m.Shape, index: int, prepared: PreparedScene,
-              meshes: list[np.ndarray]) -> dict[str, Any]:
+              meshes: list[np.ndarray], mesh_normals: list[np.ndarray | None]) -> dict[str, Any]:
     g = shape.geometry
     if isinstance(g, m.Quad):
         # Same frame as beamviz's quad_triangles: w edge along the tangent, normal kept.
@@ -214,9 +230,11 @@ def _geometry(shape: m.Shape, index: int, prepared: PreparedScene,
     if isinstance(g, m.BoxShape):
         return {"type": "cube", "to_world": _matrix(_box_matrix(g.min, g.max))}
     # A mesh: exactly the triangles beamviz traces (its file read, transformed, oriented).
-    tris = prepared.triangles[prepared.triangle_surface == index]
-    meshes.append(tris)
-    return {"type": "ply", "__mesh__": len(meshes) - 1, "face_normals": True}
+    mine = prepared.triangle_surface == index
+    meshes.append(prepared.triangles[mine])
+    smooth = isinstance(shape.material, m.Diffuse)  # beamviz shades only diffuse ones so
+    mesh_normals.append(prepared.vertex_normal[mine] if smooth else None)
+    return {"type": "ply", "__mesh__": len(meshes) - 1, "face_normals": not smooth}
 
 
 def _box_matrix(lo, hi) -> np.ndarray:
@@ -314,6 +332,7 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
         out[f"light{i}"] = _light(light, i, source)
 
     meshes: list[np.ndarray] = []
+    mesh_normals: list[np.ndarray | None] = []
     surfaces = prepared.surfaces
     for i, shape in enumerate(scene.shapes):
         mat = shape.material
@@ -325,7 +344,7 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
                 raise UnsupportedFeatureError(source, f"shape[{i}]", problem + "; use "
                                          "max_bounces = 0 or a diffuse material")
             notes.append(f"shape[{i}]: {problem}")
-        entry = _geometry(shape, i, prepared, meshes)
+        entry = _geometry(shape, i, prepared, meshes, mesh_normals)
         entry["bsdf"] = _bsdf(mat)
         outside, inside = int(surfaces.front_medium[i]), int(surfaces.back_medium[i])
         if outside != VACUUM:
@@ -339,7 +358,8 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
                                      "interior": _ref(i),
                                      "to_world": _matrix(_box_matrix(medium.box.min,
                                                                      medium.box.max))}
-    return MitsubaSpec(out, tuple(meshes), max_depth, tuple(notes), tuple(volumes))
+    return MitsubaSpec(out, tuple(meshes), max_depth, tuple(notes), tuple(volumes),
+                       tuple(mesh_normals))
 
 
 def surface_pixels(prepared: PreparedScene) -> np.ndarray:
