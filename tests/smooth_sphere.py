@@ -25,12 +25,13 @@ SIZE = 48
 MIN_LIGHT_COS, MIN_VIEW_COS = 0.15, 0.3
 
 
-def write_mesh(folder: Path, *, with_normals: bool) -> str:
-    """A UV sphere (a tessellation other than the analytic sphere's icosphere) as an OBJ:
-    with its exact radial vertex normals, or with none (trimesh then makes smooth ones)."""
-    mesh = trimesh.creation.uv_sphere(radius=RADIUS, count=[40, 40])
+def write_mesh(folder: Path, *, with_normals: bool, segments: int = 40) -> str:
+    """A UV sphere (a tessellation other than the analytic sphere's icosphere) of `segments`
+    × `segments` quads as an OBJ: with its exact radial vertex normals, or with none
+    (trimesh then makes smooth ones)."""
+    mesh = trimesh.creation.uv_sphere(radius=RADIUS, count=[segments, segments])
     mesh.apply_translation(CENTER)
-    name = "uv_sphere_normals.obj" if with_normals else "uv_sphere.obj"
+    name = f"uv_sphere{segments}{'_normals' if with_normals else ''}.obj"
     lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in mesh.vertices]
     if with_normals:
         radial = (mesh.vertices - CENTER) / RADIUS
@@ -42,13 +43,15 @@ def write_mesh(folder: Path, *, with_normals: bool) -> str:
     return name
 
 
-def scene(folder: Path, shape: str, *, aperture_radius: float = 2.0) -> Scene:
-    """shape: "sphere" (analytic), "mesh" (no normals in the file) or "mesh_normals"."""
+def scene(folder: Path, shape: str, *, aperture_radius: float = 2.0,
+          segments: int = 40) -> Scene:
+    """shape: "sphere" (analytic), "mesh" (no normals in the file) or "mesh_normals"
+    (a UV sphere of `segments`)."""
     if shape == "sphere":
         geometry = {"type": "sphere", "center": CENTER.tolist(), "radius": RADIUS}
     else:
-        geometry = {"type": "mesh", "file": write_mesh(folder,
-                                                        with_normals=shape == "mesh_normals")}
+        geometry = {"type": "mesh", "file": write_mesh(
+            folder, with_normals=shape == "mesh_normals", segments=segments)}
     return scene_from_dict({
         "film": {"width": SIZE, "height": SIZE},
         "camera": {"position": [0.3, 0.4, 2.6], "look_at": CENTER.tolist(), "fov": 34},

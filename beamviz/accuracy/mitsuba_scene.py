@@ -76,7 +76,7 @@ from beamviz.scene import model as m
 from beamviz.scene.geometry import look_at_matrix
 from beamviz.scene.prepare import VACUUM, PreparedScene
 
-CONVERTER_VERSION = 2  # bump when the mapping changes, so cached references are re-rendered
+CONVERTER_VERSION = 1  # bump when the mapping changes, so cached references are re-rendered
 
 
 class UnsupportedFeatureError(SceneError):

@@ -87,7 +87,7 @@ def test_mesh_normals_come_from_the_file_and_follow_its_transform(tmp_path):
 
 def test_mesh_without_normals_gets_trimesh_smooth_normals(tmp_path):
     prepared = prepare(smooth_sphere.scene(tmp_path, "mesh"))
-    mesh = trimesh.load(tmp_path / "uv_sphere.obj", force="mesh")
+    mesh = trimesh.load(tmp_path / "uv_sphere40.obj", force="mesh")
     _, index = cKDTree(mesh.vertices).query(prepared.triangles.reshape(-1, 3))
     expected = mesh.vertex_normals[index].reshape(-1, 3, 3)
     np.testing.assert_allclose(prepared.vertex_normal, expected, atol=1e-12)
@@ -136,25 +136,92 @@ def _direct_error(prepared) -> float:
                         / (smooth_sphere.ALBEDO / np.pi * smooth_sphere.IRRADIANCE)))
 
 
-def test_light_paths_bounce_off_the_shading_normal_without_leaking(tmp_path):
-    """Veach's adjoint bounce on a smooth closed sphere lit from outside. After one bounce
+def _shoot(prepared, max_bounces: int, paths: int = 20000):
+    settings = replace(prepared.scene.render, max_bounces=max_bounces, beams_per_pass=paths)
+    return shoot_pass(replace(prepared, scene=replace(prepared.scene, render=settings)), 1)
+
+
+def test_light_paths_bounce_off_the_shading_normal_with_the_albedo(tmp_path):
+    """Veach's adjoint bounce on a smooth sphere lit from outside: after one bounce
     (max_bounces = 0: the paths are then cut, so `truncated` is the reflected flux) the
     reflected flux is the albedo times the flux that hit, up to the few tenths of a per cent
-    the shading-normal ratios move it by, and the books balance. With one more bounce no
-    path meets the sphere again: a bounce leaves from the geometric surface, and a direction
-    the shading hemisphere allows but the geometric one does not is absorbed, so no path
-    gets inside the convex sphere (one that did would hit it from within)."""
+    the shading-normal ratios move it by, and the books balance."""
     prepared = prepare(smooth_sphere.scene(tmp_path, "mesh", aperture_radius=0.62))
     lit = np.maximum(prepared.triangle_normal @ smooth_sphere.TO_LIGHT, 0.0)
     _, area = geometry.triangle_normals(prepared.triangles)
     hitting = smooth_sphere.IRRADIANCE * np.sum(lit * area)  # E × the projected area
-    for bounces in (0, 1):
-        settings = replace(prepared.scene.render, max_bounces=bounces, beams_per_pass=20000)
-        shot = shoot_pass(replace(prepared, scene=replace(prepared.scene, render=settings)), 1)
-        ledger = shot.ledger
-        np.testing.assert_allclose(ledger.accounted(), ledger.emitted, rtol=1e-12)
-        if bounces == 0:
-            np.testing.assert_allclose(ledger.truncated / hitting, smooth_sphere.ALBEDO,
-                                       rtol=0.01)
-        else:
-            assert np.all(ledger.truncated == 0)
+    ledger = _shoot(prepared, 0).ledger
+    np.testing.assert_allclose(ledger.accounted(), ledger.emitted, rtol=1e-12)
+    np.testing.assert_allclose(ledger.truncated / hitting, smooth_sphere.ALBEDO, rtol=0.01)
+
+
+def test_light_paths_do_not_leak_through_a_coarse_smooth_sphere(tmp_path):
+    """An 8 × 8 UV sphere with smooth normals (leaning up to 17° off its facets; 0.7 % of
+    the bounces drawn about them point into the surface): a bounce leaves from the
+    geometric surface, and a direction the shading hemisphere allows but the geometric one
+    does not is absorbed, so after a bounce no path meets the convex sphere again. Either
+    guard alone holds (a path sent into its own facet hits it again from below its shading
+    hemisphere, and is absorbed there); without both, paths hit it again."""
+    prepared = prepare(smooth_sphere.scene(tmp_path, "mesh", aperture_radius=0.62,
+                                           segments=8))
+    ledger = _shoot(prepared, 1).ledger
+    np.testing.assert_allclose(ledger.accounted(), ledger.emitted, rtol=1e-12)
+    assert np.all(ledger.escaped > 0)
+    assert np.all(ledger.truncated == 0)  # a second hit would be cut, and booked here
+
+
+def _bulge_square(folder) -> str:
+    """A flat 1 m square in the plane z = 1.5 facing −z, as two triangles whose corner
+    normals lean out by 35° (a smooth bulge that its flat geometry does not have)."""
+    corners = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+    lean = np.tan(np.radians(35.0)) / np.sqrt(2.0)
+    lines = [f"v {x} {y} 1.5" for x, y in corners]
+    lines += [f"vn {lean * np.sign(x)} {lean * np.sign(y)} -1" for x, y in corners]
+    lines += ["f 1//1 3//3 2//2", "f 1//1 4//4 3//3"]  # wound to face −z
+    (folder / "bulge.obj").write_text("\n".join(lines) + "\n")
+    return "bulge.obj"
+
+
+def test_surface_photons_carry_the_light_the_shading_normal_receives(tmp_path):
+    """Collimated light (irradiance E) reaches the square only by a mirror, so it arrives as
+    surface photons. Their flux per geometric area must be E · cos_s (n_s · ω_l, the
+    shading frame's irradiance that direct light would use there), not E · cos_g: binned
+    over the square, within 4 standard errors; E alone (the flux without the arrival
+    ratio) is off by 12 % (14 standard errors) at the corners."""
+    irradiance, paths, cells = 2.0, 300_000, 4
+    scene = scene_from_dict({
+        "film": {"width": 8, "height": 8},
+        "camera": {"position": [0.0, 0.0, 3.5], "look_at": [0.0, 0.0, 1.5]},
+        "render": {"beams_per_pass": paths, "max_bounces": 2, "seed": 5},
+        "light": [{"type": "directional", "direction": [0.0, -1.0, 0.0],
+                   "irradiance": [irradiance] * 3,
+                   "aperture": {"center": [0.0, 2.0, 0.0], "radius": 0.75}}],
+        "shape": [
+            {"type": "quad", "center": [0, 0, 0], "normal": [0, 1, 1], "size": [2.0, 2.5],
+             "material": {"type": "mirror"}},  # turns the light from −y to +z
+            {"type": "mesh", "file": _bulge_square(tmp_path),
+             "material": {"type": "diffuse", "albedo": [0.5, 0.5, 0.5]}},
+        ],
+    }, base_dir=tmp_path)
+    prepared = prepare(scene)
+    photons = shoot_pass(prepared, 1, store_surface_photons=True).surface_photons
+    on_square = photons["surface"] == 1
+    xy = photons["position"][on_square, :2]
+    flux = photons["power"][on_square, 0]
+    assert on_square.sum() > 0.5 * paths
+    edges = np.linspace(-0.5, 0.5, cells + 1)
+    index = np.clip(np.searchsorted(edges, xy, side="right") - 1, 0, cells - 1)
+    cell = index[:, 0] * cells + index[:, 1]
+    got = np.bincount(cell, flux, cells**2) / (1.0 / cells) ** 2
+    spread = np.sqrt(np.bincount(cell, flux**2, cells**2)) / (1.0 / cells) ** 2
+    # E · the mean of cos_s over each cell, from the interpolated normals on a fine grid.
+    fine = (np.arange(64) + 0.5) / 64 - 0.5
+    gx, gy = np.meshgrid(fine, fine, indexing="ij")
+    points = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.5)], axis=1)
+    _, tri = prepared.engine.intersect(points - [0.0, 0.0, 1.0], np.array([[0.0, 0.0, 1.0]]))
+    cos_s = -prepared.shading_normal(tri, points)[:, 2]
+    fine_cell = (np.searchsorted(edges, points[:, 0]) - 1) * cells + np.searchsorted(
+        edges, points[:, 1]) - 1
+    expected = irradiance * np.bincount(fine_cell, cos_s) / np.bincount(fine_cell)
+    assert np.all(np.abs(got - expected) < 4 * spread), (got, expected, spread)
+    assert np.max(np.abs(irradiance - expected) / spread) > 10  # flat flux fails it
