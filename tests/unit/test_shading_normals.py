@@ -85,6 +85,31 @@ def test_mesh_normals_come_from_the_file_and_follow_its_transform(tmp_path):
         assert np.abs(smooth - radial).max() > 0.1  # the test tells the two apart
 
 
+def test_a_repaired_winding_keeps_each_corner_its_own_normal(tmp_path):
+    """A closed mesh wound inside out, holding a medium: trimesh turns its faces round
+    (fix_normals), and each corner keeps the normal the file gave its vertex."""
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    bumpy = mesh.vertices * (1 + 0.2 * np.sin(3 * mesh.vertices[:, 1:2]))
+    radial = mesh.vertices / np.linalg.norm(mesh.vertices, axis=1, keepdims=True)
+    inside_out = trimesh.Trimesh(bumpy, mesh.faces[:, ::-1], vertex_normals=radial,
+                                 process=False)
+    inside_out.export(tmp_path / "inside_out.obj", include_normals=True)
+    prepared = prepare(scene_from_dict({
+        "film": {"width": 8, "height": 8},
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+        "light": [{"type": "point", "position": [0, 3, 0], "power": [1, 1, 1]}],
+        "medium": [{"name": "fog", "type": "homogeneous", "sigma_a": [0.1] * 3,
+                    "sigma_s": [0.1] * 3}],
+        "shape": [{"type": "mesh", "file": "inside_out.obj", "interior": "fog",
+                   "material": {"type": "null"}}]}, base_dir=tmp_path))
+    outward = np.einsum("tc,tc->t", prepared.triangle_normal,
+                        prepared.triangles.mean(axis=1))
+    assert np.all(outward > 0)  # the winding was repaired
+    _, index = cKDTree(bumpy).query(prepared.triangles.reshape(-1, 3))
+    np.testing.assert_allclose(prepared.vertex_normal, radial[index].reshape(-1, 3, 3),
+                               atol=1e-6)
+
+
 def test_mesh_without_normals_gets_trimesh_smooth_normals(tmp_path):
     prepared = prepare(smooth_sphere.scene(tmp_path, "mesh"))
     mesh = trimesh.load(tmp_path / "uv_sphere40.obj", force="mesh")
