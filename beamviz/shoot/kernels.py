@@ -314,7 +314,7 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
     to), found by the caller. Sets state COLLIDED for a scattering event (any non-NULL
     surface). Returns the number of surface photons stored (from `lo` on).
 
-    A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997 §5.3, eq. 5.19;
+    A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997 §5.3, p. 155;
     docs/estimators.md "Shading normals"): directions are drawn ∝ cos about the shading
     normal n_s, and the weight is albedo · (|wi·n_s|/|wi·n_g|) · (|wo·n_g|/|wo·n_s|), wi
     toward the light, wo the new direction. The first factor, which turns the flux that
