@@ -76,8 +76,10 @@ def write_xml(spec: MitsubaSpec, path: str | Path) -> Path:
     def plugin(parent: ET.Element, node: dict[str, Any], **attrs: str) -> None:
         element = ET.SubElement(parent, CATEGORY[node["type"]], type=node["type"], **attrs)
         if "__mesh__" in node:
-            file = f"mesh{node['__mesh__']}.ply"
-            write_ply(folder / file, spec.meshes[node["__mesh__"]])
+            k = node["__mesh__"]
+            file = f"mesh{k}.ply"
+            write_ply(folder / file, spec.meshes[k],
+                      spec.mesh_normals[k] if spec.mesh_normals else None)
             ET.SubElement(element, "string", name="filename", value=file)
         for name, value in node.items():
             if name not in ("type", "__mesh__"):

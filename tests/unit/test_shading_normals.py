@@ -11,9 +11,12 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
+from beamviz.accuracy.mitsuba_scene import convert
+from beamviz.accuracy.mitsuba_xml import write_xml
 from beamviz.render_cpu import trace_camera
 from beamviz.scene import geometry
 from beamviz.scene.load import scene_from_dict
+from beamviz.scene.mitsuba_import import import_scene
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
 from tests import smooth_sphere
@@ -250,3 +253,22 @@ def test_surface_photons_carry_the_light_the_shading_normal_receives(tmp_path):
     expected = irradiance * np.bincount(fine_cell, cos_s) / np.bincount(fine_cell)
     assert np.all(np.abs(got - expected) < 4 * spread), (got, expected, spread)
     assert np.max(np.abs(irradiance - expected) / spread) > 10  # flat flux fails it
+
+
+def test_mesh_normals_survive_the_round_trip_through_mitsuba_xml(tmp_path):
+    """beamviz → Mitsuba XML (the PLY written with the corner normals) → beamviz: the same
+    shading normals, to float32, for the UV sphere whose file normals are radial (trimesh's
+    own, were they lost, differ by up to 1e-3)."""
+    prepared = prepare(scene_from_dict({
+        "film": {"width": 8, "height": 8},
+        "camera": {"position": [0, 0, 3], "look_at": [0, 0, 0]},
+        "light": [{"type": "point", "position": [1, 2, 2], "power": [10, 10, 10]}],
+        "shape": [{"type": "mesh", "rotate": [10, 20, 30], "scale": [1, 0.8, 1.2],
+                   "file": smooth_sphere.write_mesh(tmp_path, with_normals=True)}],
+    }, base_dir=tmp_path))
+    (tmp_path / "out").mkdir()
+    xml = write_xml(convert(prepared, allow_mismatch=True), tmp_path / "out" / "scene.xml")
+    back = prepare(import_scene(xml, tmp_path / "out" / "back.toml"))
+    _, index = cKDTree(back.triangles.reshape(-1, 3)).query(prepared.triangles.reshape(-1, 3))
+    np.testing.assert_allclose(back.vertex_normal.reshape(-1, 3)[index],
+                               prepared.vertex_normal.reshape(-1, 3), atol=1e-6)
