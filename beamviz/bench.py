@@ -31,6 +31,7 @@ from beamviz.progress import progress_bar
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend, trace_camera
 from beamviz.render_gpu import GpuBackend
+from beamviz.scene.load import render_settings
 from beamviz.scene.model import Scene
 from beamviz.scene.prepare import PreparedScene, prepare
 from beamviz.shoot.shooter import shoot_pass
@@ -130,7 +131,8 @@ def pipeline_rows(prepared: PreparedScene, paths: int,
     next pass while the GPU draws this one) and the ratios the critical path is judged by:
     the pass wall time against its slowest stage, and the CPU work of the GPU stage
     (camera rays, upload packing, readback, accumulation) against its raster time."""
-    scene = replace(prepared.scene, render=replace(prepared.settings, beams_per_pass=paths))
+    scene = replace(prepared.scene, render=render_settings({"beams_per_pass": paths},
+                                                           base=prepared.settings))
     p = replace(prepared, scene=scene)
     renderer = Renderer(p, GpuBackend(p))
     try:
@@ -162,7 +164,8 @@ def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str
     """The viewer's cost of a camera move: the time from the move to its first pass (prepare
     the new view, a backend for it, one pass) against a steady pass, with the backend kept
     (`prepare(reuse=)`, `GpuBackend.adopt`, as the viewer does) and rebuilt from scratch."""
-    scene = replace(prepared.scene, render=replace(prepared.settings, beams_per_pass=paths))
+    scene = replace(prepared.scene, render=render_settings({"beams_per_pass": paths},
+                                                           base=prepared.settings))
     first = prepare(scene)
     cam = scene.camera
     step = 0.01 * first.extent
@@ -278,7 +281,7 @@ def run_dsm_bench(scene: Scene, *, resolutions: list[int], pass_counts: list[int
     against the CPU reference (per-pixel ray marching) after each pass count, with the same
     seed, so both see the same beams and the difference is the map's alone; and the GPU's
     ms per pass (map build and upload included)."""
-    scene = replace(scene, render=replace(scene.render, beams_per_pass=paths))
+    scene = replace(scene, render=render_settings({"beams_per_pass": paths}, base=scene.render))
     prepared = prepare(scene)
     bar = progress_bar(1 + len(resolutions), desc="bench --dsm", unit="step", quiet=quiet)
     cpu = Renderer(prepared, CpuBackend(prepared))
@@ -292,8 +295,8 @@ def run_dsm_bench(scene: Scene, *, resolutions: list[int], pass_counts: list[int
              "| map texels (pass 1) | " + " | ".join(f"N = {n}" for n in sorted(pass_counts))
              + " | ms per pass |", "|---" * (len(pass_counts) + 2) + "|"]
     for resolution in resolutions:
-        p = prepare(replace(scene, render=replace(scene.render, dsm_resolution=resolution,
-                                                  dsm_slices=resolution)))
+        p = prepare(replace(scene, render=render_settings(
+            {"dsm_resolution": resolution, "dsm_slices": resolution}, base=scene.render)))
         gpu = Renderer(p, GpuBackend(p))
         errors = []
         try:

@@ -9,12 +9,14 @@ import logging
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-from beamviz.errors import BeamvizInputError
+from beamviz.errors import BeamvizInputError, SceneError
 from beamviz.scene import model as m
-from beamviz.scene.load import MAX_BEAMS_PER_PASS, MAX_FILM_SIZE
+from beamviz.scene.load import MAX_FILM_SIZE
 
 EXIT_INPUT = 2
 EXIT_NO_BACKEND = 3
@@ -43,13 +45,6 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _beam_count(text: str) -> int:
-    value = _positive_int(text)
-    if value > MAX_BEAMS_PER_PASS:
-        raise argparse.ArgumentTypeError(f"must be ≤ {MAX_BEAMS_PER_PASS}, got {text[:20]}")
-    return value
-
-
 def _pixels(text: str) -> int:
     value = _positive_int(text)
     if value > MAX_PIXELS:
@@ -71,11 +66,26 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _alpha(text: str) -> float:
-    value = _number(text)
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
-    return value
+def _setting(name: str) -> Callable[[str], Any]:
+    """The argparse type of a flag that sets the [render] key `name`: the text read as the
+    key's kind, then checked by the scene loader (`render_settings`), so a flag and a scene
+    file accept exactly the same values."""
+    from beamviz.scene import schema
+    from beamviz.scene.load import render_settings
+
+    kind = schema.RENDER.by_name()[name].kind
+    read = {schema.INTEGER: _integer, schema.NUMBER: _number}.get(kind, str)
+
+    def parse(text: str) -> Any:
+        value = read(text)
+        try:
+            render_settings({name: value})
+        except SceneError as err:
+            raise argparse.ArgumentTypeError(err.problem) from None
+        return value
+
+    parse.__name__ = name  # argparse names the type in its "invalid value" message
+    return parse
 
 
 def _scene(text: str) -> Path:
@@ -108,9 +118,10 @@ def _add_film_flags(parser: argparse.ArgumentParser) -> None:
 def _add_sampling_flags(parser: argparse.ArgumentParser, *, passes_help: str,
                         beams: bool = True) -> None:
     if beams:
-        parser.add_argument("--beams-per-pass", type=_beam_count, help="light paths per pass")
-    parser.add_argument("--passes", type=_positive_int, help=passes_help)
-    parser.add_argument("--seed", type=_nonneg_int, help="base seed (default: the scene's)")
+        parser.add_argument("--beams-per-pass", type=_setting("beams_per_pass"),
+                            help="light paths per pass")
+    parser.add_argument("--passes", type=_setting("passes"), help=passes_help)
+    parser.add_argument("--seed", type=_setting("seed"), help="base seed (default: the scene's)")
 
 
 def _add_backend_flag(parser: argparse.ArgumentParser, default: str | None = "gpu") -> None:
@@ -147,9 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--time-budget", type=_positive_float, metavar="SECONDS",
                         help="stop after the pass that crosses this many seconds")
     _add_film_flags(render)
-    render.add_argument("--radius", type=_positive_float, help="initial beam radius, m")
-    render.add_argument("--alpha", type=_alpha, help="radius reduction α in (0, 1]")
-    render.add_argument("--max-bounces", type=_nonneg_int)
+    render.add_argument("--radius", type=_setting("radius"), help="initial beam radius, m")
+    render.add_argument("--alpha", type=_setting("alpha"), help="radius reduction α in (0, 1]")
+    render.add_argument("--max-bounces", type=_setting("max_bounces"))
     render.add_argument("--kernel", choices=m.KERNELS)
     render.add_argument("--no-jitter", action="store_true",
                         help="no per-pass pixel jitter (no anti-aliasing; e.g. a reference "
@@ -188,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     _hidden_alias(view, "--save-dir", "out_dir", type=Path)
     _add_film_flags(view)
     _add_sampling_flags(view, passes_help="stop refining after this many passes")
-    _hidden_alias(view, "--max-passes", "passes", type=_positive_int)
+    _hidden_alias(view, "--max-passes", "passes", type=_setting("passes"))
     view.add_argument("--zoom", type=_positive_int, help="window pixels per film pixel")
     view.add_argument("--preview-divisor", type=_positive_int, default=2,
                       help="while the camera moves, render a film this many times smaller "
@@ -208,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--beams-per-pass", default="1000,10000,100000", metavar="N[,N...]",
                        help="comma-separated light paths per pass to time")
     _hidden_alias(bench, "--paths", "beams_per_pass")
-    bench.add_argument("--seed", type=_nonneg_int, help="base seed (default: the scene's)")
+    bench.add_argument("--seed", type=_setting("seed"), help="base seed (default: the scene's)")
     bench.add_argument("--dsm", action="store_true",
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
@@ -282,19 +293,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _apply_overrides(scene: m.Scene, args: argparse.Namespace) -> m.Scene:
-    """The scene with the film and render settings the command line gives."""
+    """The scene with the film and render settings the command line gives (each command
+    takes its share of the flags; a flag is named after the [render] key it sets)."""
+    from beamviz.scene import schema
+    from beamviz.scene.load import render_settings
+
     film = scene.film
     if getattr(args, "width", None) is not None:
         film = replace(film, width=args.width)
     if getattr(args, "height", None) is not None:
         film = replace(film, height=args.height)
-    settings = scene.render
-    for key in ("passes", "beams_per_pass", "radius", "alpha", "seed", "max_bounces", "kernel"):
-        value = getattr(args, key, None)  # each command takes its share of these flags
-        if value is not None:
-            settings = replace(settings, **{key: value})
+    overrides = {key.name: getattr(args, key.name) for key in schema.RENDER.keys
+                 if getattr(args, key.name, None) is not None}
     if getattr(args, "no_jitter", False):
-        settings = replace(settings, jitter=False)
+        overrides["jitter"] = False
+    settings = render_settings(overrides, base=scene.render, source="command line")
     return replace(scene, film=film, render=settings)
 
 

@@ -40,7 +40,7 @@ from beamviz.output.png import tonemap
 from beamviz.progress import progress_bar
 from beamviz.render import Renderer, make_backend
 from beamviz.scene import model as m
-from beamviz.scene.load import load_scene
+from beamviz.scene.load import load_scene, render_settings
 from beamviz.scene.prepare import PreparedScene, prepare
 
 REFERENCE_ESTIMATOR = "bb1d"
@@ -151,7 +151,8 @@ def run_compare(scene: m.Scene | PreparedScene | str | os.PathLike, estimators: 
                 f"draws {', '.join(registry.GPU_ESTIMATORS)} (use --backend cpu)")
     prepared = _prepare(scene)
     if jitter is not None and jitter != prepared.settings.jitter:
-        scene_j = replace(prepared.scene, render=replace(prepared.settings, jitter=jitter))
+        scene_j = replace(prepared.scene, render=render_settings({"jitter": jitter},
+                                                                 base=prepared.settings))
         prepared = replace(prepared, scene=scene_j)
     grid = getattr(prepared.media, "heterogeneous", None)
     if grid is not None and np.any(grid) and set(estimators) - {REFERENCE_ESTIMATOR}:

@@ -42,19 +42,11 @@ THRESHOLDS = (0.10, 0.05, 0.02)  # rel RMSE levels of the time-to-error table
 DEFAULT_REFERENCE_SPP = 4096
 MAX_PASSES = 1_000_000  # the time budget stops a run long before this
 
-# Settings `vary` may change, with their parsers and checks (max_bounces and the film would
-# change the reference, so they cannot vary).
-_RENDER_KEYS: dict[str, tuple[type, Any]] = {
-    "alpha": (float, lambda v: 0.0 < v <= 1.0),
-    "beams_per_pass": (int, lambda v: v >= 1),
-    "radius": (float, lambda v: v > 0.0 and math.isfinite(v)),
-    "kernel": (str, lambda v: v in m.KERNELS),
-    "dsm_resolution": (int, lambda v: v >= 1),
-    "dsm_slices": (int, lambda v: v >= 1),
-    "surface_radius": (float, lambda v: v > 0.0 and math.isfinite(v)),
-    "surface_alpha": (float, lambda v: 0.0 < v <= 1.0),
-}
-VARY_KEYS = (*_RENDER_KEYS, "estimator")
+# Settings `vary` may change (max_bounces and the film would change the reference, so they
+# cannot vary); their kinds and ranges are the scene format's (`scene.schema.RENDER`).
+VARY_RENDER_KEYS = ("alpha", "beams_per_pass", "radius", "kernel", "dsm_resolution",
+                    "dsm_slices", "surface_radius", "surface_alpha")
+VARY_KEYS = (*VARY_RENDER_KEYS, "estimator")
 
 
 def _coerce(key: str, value: Any) -> Any:
@@ -66,13 +58,21 @@ def _coerce(key: str, value: Any) -> Any:
             raise BeamvizInputError(f"--vary estimator={name}: unknown estimator (known: "
                                     f"{', '.join(registry.ESTIMATORS)})")
         return name
-    kind, ok = _RENDER_KEYS[key]
+    from beamviz.scene import schema
+    from beamviz.scene.load import render_settings
+
+    kind = schema.RENDER.by_name()[key].kind
     try:
-        parsed = kind(value) if kind is not int else int(str(value))
+        parsed = {schema.INTEGER: lambda v: int(str(v)), schema.NUMBER: float}.get(
+            kind, str)(value)
     except ValueError:
-        raise BeamvizInputError(f"--vary {key}={value}: expected a {kind.__name__}") from None
-    if not ok(parsed):
-        raise BeamvizInputError(f"--vary {key}={value}: out of range")
+        raise BeamvizInputError(f"--vary {key}={value}: expected a value of kind "
+                                f"{kind}") from None
+    try:
+        render_settings({key: parsed})
+    except BeamvizInputError as err:
+        raise BeamvizInputError(f"--vary {key}={value}: out of range "
+                                f"({err.problem})") from None
     return parsed
 
 
@@ -171,6 +171,8 @@ def measure_curve(prepared: PreparedScene, reference: Reference, *, time_budget:
 
 def _settings_list(scene: m.Scene, vary: dict[str, list]) -> list[tuple[str, Any, m.Scene, str]]:
     """(key, value, scene, estimator) for every run."""
+    from beamviz.scene.load import render_settings
+
     if not vary:
         return [("scene", None, scene, "bb1d")]
     runs = []
@@ -179,9 +181,9 @@ def _settings_list(scene: m.Scene, vary: dict[str, list]) -> list[tuple[str, Any
             if key == "estimator":
                 runs.append((key, value, scene, value))
             else:
-                runs.append((key, value, replace(scene, render=replace(scene.render,
-                                                                       **{key: value})),
-                             "bb1d"))
+                settings = render_settings({key: value}, base=scene.render,
+                                           source=f"--vary {key}")
+                runs.append((key, value, replace(scene, render=settings), "bb1d"))
     return runs
 
 
@@ -314,7 +316,7 @@ def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
     from beamviz.accuracy.mitsuba_scene import surface_pixels
     from beamviz.output.exr import write_exr
     from beamviz.progress import progress_bar
-    from beamviz.scene.load import load_scene
+    from beamviz.scene.load import load_scene, render_settings
     from beamviz.scene.prepare import prepare
 
     if not time_budget > 0:
@@ -355,8 +357,8 @@ def run_converge(scene: str | os.PathLike | m.Scene, *, reference: Path | None,
         runs = []
         for r in range(repeats):
             bar.set_postfix_str(f"{key}={value}" if key != "scene" else "scene", refresh=False)
-            seeded = replace(run_scene, render=replace(run_scene.render,
-                                                       seed=run_scene.render.seed + r))
+            seeded = replace(run_scene, render=render_settings(
+                {"seed": run_scene.render.seed + r}, base=run_scene.render))
             curve, image = measure_curve(replace(prepared, scene=seeded), ref,
                                          time_budget=time_budget, backend=backend,
                                          estimator=estimator, roi=mask, max_passes=max_passes,

@@ -18,6 +18,8 @@ from typing import Any
 from beamviz.errors import BeamvizInputError
 from beamviz.output.metadata import scene_sha256
 from beamviz.scene import model as m
+from beamviz.scene import schema
+from beamviz.scene.load import render_settings
 
 FLAG = "--from"
 CAMERA_KEYS = ("position", "look_at", "up", "fov", "lens_radius", "focus_distance")
@@ -97,36 +99,37 @@ def _from_exr(path: Path) -> ImageRecord:
         raise BeamvizInputError(f"{FLAG} {path}: the header lacks {', '.join(missing)} (not "
                                 "written by this version of beamviz)")
     width, _, height = meta["film"].partition("x")
-    settings = {}
-    for f in fields(m.RenderSettings):
-        if f.name == "passes":
-            continue
-        if f.name not in meta:
-            raise BeamvizInputError(f"{FLAG} {path}: the header lacks the setting {f.name}")
-        settings[f.name] = _parse_setting(path, f.name, meta[f.name])
     passes = _parse_int(path, "passes", meta["passes"])
+    settings = {"passes": passes}
+    for key in schema.RENDER.keys:
+        if key.name == "passes":
+            continue
+        if key.name not in meta:
+            raise BeamvizInputError(f"{FLAG} {path}: the header lacks the setting {key.name}")
+        if meta[key.name] != "None":  # an optional setting left unset
+            settings[key.name] = _parse_setting(path, key, meta[key.name])
     sha = meta["scene_sha256"]
     return ImageRecord(
         path=path, scene_file=Path(meta["scene"]),
         scene_sha256=None if sha == "none" else sha,
         camera=_camera(path, json.loads(meta["camera"])),
         film=m.Film(_parse_int(path, "film", width), _parse_int(path, "film", height)),
-        settings=m.RenderSettings(passes=passes, **settings), passes=passes,
+        settings=render_settings(settings, source=f"{FLAG} {path}"), passes=passes,
         backend=meta["backend"], estimator=meta.get("estimator", "bb1d"))
 
 
 def _from_view(path: Path) -> ImageRecord:
     try:
         view = json.loads(path.read_text(encoding="utf-8"))
-        settings = {k: v for k, v in view["render"].items()
-                    if k in {f.name for f in fields(m.RenderSettings)} and k != "passes"}
         passes = int(view["passes"])
+        settings = render_settings({**view["render"], "passes": passes},
+                                   source=f"{FLAG} {path}")
         return ImageRecord(
             path=path, scene_file=Path(view["scene"]),
             scene_sha256=view.get("scene_sha256"), camera=_camera(path, view["camera"]),
             film=m.Film(int(view["film"]["width"]), int(view["film"]["height"])),
-            settings=m.RenderSettings(passes=passes, **settings), passes=passes,
-            backend="gpu", estimator=view.get("estimator", "bb1d"))
+            settings=settings, passes=passes, backend="gpu",
+            estimator=view.get("estimator", "bb1d"))
     except (ValueError, KeyError, TypeError) as err:
         raise BeamvizInputError(f"{FLAG} {path}: not a viewer save ({type(err).__name__}: "
                                 f"{err})") from None
@@ -150,20 +153,18 @@ def _parse_int(path: Path, key: str, text: str) -> int:
                                 "integer") from None
 
 
-def _parse_setting(path: Path, name: str, text: str) -> Any:
-    """A render setting from its header string (`metadata.image_metadata` writes bools as
-    yes/no, numbers by repr, so floats come back exactly)."""
-    default = getattr(m.RenderSettings(), name)
-    if text == "None":
-        return None
-    if isinstance(default, bool):
+def _parse_setting(path: Path, key: schema.Key, text: str) -> Any:
+    """A render setting from its header string, read as its kind in the scene format
+    (`metadata.image_metadata` writes booleans as yes/no and numbers by repr, so floats come
+    back exactly); `render_settings` then checks it as the loader does."""
+    if key.kind == schema.BOOLEAN:
         return text == "yes"
-    if isinstance(default, int):
-        return _parse_int(path, name, text)
-    if isinstance(default, float) or default is None:
+    if key.kind == schema.INTEGER:
+        return _parse_int(path, key.name, text)
+    if key.kind == schema.NUMBER:
         try:
             return float(text)
         except ValueError:
-            raise BeamvizInputError(f"{FLAG} {path}: header {name} = {text!r} is not a "
+            raise BeamvizInputError(f"{FLAG} {path}: header {key.name} = {text!r} is not a "
                                     "number") from None
     return text

@@ -442,6 +442,22 @@ def _list(top: _Table, name: str) -> list[_Table]:
 # Entry points
 
 
+def render_settings(values: Mapping[str, Any], *, base: m.RenderSettings | None = None,
+                    source: str = "<settings>") -> m.RenderSettings:
+    """`RenderSettings` from `values` (keys of the [render] table), the keys not given taken
+    from `base` (else the defaults), every one checked exactly as a scene file's [render]
+    table is: a SceneError naming `source` and the key for an unknown key, a wrong type or a
+    value out of range. With `RenderSettings.to_dict` this is the one way to change settings
+    (the command line's flags, converge's --vary, the viewer's keys, bench)."""
+    merged = {**(base.to_dict() if base is not None else {}), **values}
+    # An optional key left unset (None) is written by leaving it out, as in a file.
+    table = _Table({k: v for k, v in merged.items() if v is not None}, "render", source,
+                   schema.RENDER)
+    settings = _render(table)
+    table.finish()
+    return settings
+
+
 def scene_from_dict(data: Mapping[str, Any], *, source: str = "<dict>",
                     base_dir: str | os.PathLike = ".") -> m.Scene:
     """Build a `Scene` from a plain dict laid out like the TOML file (strictly checked)."""

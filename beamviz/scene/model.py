@@ -6,8 +6,8 @@ triangles, bounds). World unit = 1 m, colours are linear RGB triples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal
 
 Vec3 = tuple[float, float, float]
 RGB = tuple[float, float, float]
@@ -70,6 +70,10 @@ class RenderSettings:
     dsm_slices: int = 64
     surface_radius: float | None = None
     surface_alpha: float = 0.75
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting by its [render] key (`scene.load.render_settings` reads it back)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from beamviz.output.png import write_png, write_rgb8_png
 from beamviz.render import Renderer, shoot_for_pass
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene import model as m
-from beamviz.scene.load import MAX_FILM_SIZE, load_scene
+from beamviz.scene.load import MAX_FILM_SIZE, load_scene, render_settings
 from beamviz.scene.prepare import PreparedScene, prepare
 from beamviz.shoot.shooter import ShotPass
 from beamviz.viewer.controller import (
@@ -476,11 +476,9 @@ def run_viewer(scene_path: Path, *, width: int | None = None, height: int | None
     file_scene = load_scene(scene_path)
     film = replace(file_scene.film, width=width or file_scene.film.width,
                    height=height or file_scene.film.height)
-    render = file_scene.render
-    if beams_per_pass is not None:
-        render = replace(render, beams_per_pass=beams_per_pass)
-    if seed is not None:
-        render = replace(render, seed=seed)
+    given = {"beams_per_pass": beams_per_pass, "seed": seed}
+    render = render_settings({k: v for k, v in given.items() if v is not None},
+                             base=file_scene.render, source="command line")
     scene = replace(file_scene, film=film, render=render)
     events = load_script(script) if script is not None else []
     try:

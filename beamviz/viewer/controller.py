@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from beamviz.scene import model as m
-from beamviz.scene.load import MAX_FILM_SIZE
+from beamviz.scene.load import MAX_FILM_SIZE, render_settings
 from beamviz.viewer.camera_control import ViewCamera
 
 ORBIT_RADIANS_PER_PIXEL = 0.005
@@ -182,7 +182,8 @@ class ViewerController:
 
     def scene(self) -> m.Scene:
         """The authored scene of the current progression (camera, film and settings applied)."""
-        render = replace(self.base.render, alpha=self.alpha, beams_per_pass=self.beams_per_pass)
+        render = render_settings({"alpha": self.alpha, "beams_per_pass": self.beams_per_pass},
+                                 base=self.base.render, source="viewer")
         width, height = self.film_of_progression
         return replace(self.base, camera=self.camera.to_scene(),
                        film=m.Film(width=width, height=height), render=render)
@@ -243,7 +244,8 @@ class ViewerController:
             self.beams_per_pass = scene.render.beams_per_pass
         kept = {f.name: getattr(self.base.render, f.name) for f in fields(scene.render)
                 if getattr(scene.render, f.name) == getattr(previous.render, f.name)}
-        self.base = replace(scene, film=self.base.film, render=replace(scene.render, **kept))
+        self.base = replace(scene, film=self.base.film,
+                            render=render_settings(kept, base=scene.render, source="viewer"))
         self.file_scene, self.scene_sha256 = scene, sha256
         self.reload_error = ""
         self.restart("scene file changed")
@@ -508,5 +510,5 @@ def scene_with_view(scene: m.Scene, view: dict[str, Any]) -> m.Scene:
                       lens_radius=cam.get("lens_radius", 0.0),
                       focus_distance=cam.get("focus_distance"))
     film = m.Film(**view["film"])
-    render = replace(scene.render, **view["render"])
+    render = render_settings(view["render"], base=scene.render, source="view")
     return replace(scene, camera=camera, film=film, render=render)

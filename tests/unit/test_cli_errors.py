@@ -127,8 +127,10 @@ def test_relative_scene_path_is_reported_as_given(work: Path) -> None:
 
 
 @pytest.mark.parametrize(("flag", "value", "phrase"), [
-    ("--alpha", "2", "argument --alpha: must be in (0, 1], got 2"),
-    ("--alpha", "0", "argument --alpha: must be in (0, 1], got 0"),
+    ("--alpha", "2", "argument --alpha: must be ≤ 1, got 2"),
+    ("--alpha", "0", "argument --alpha: must be > 0, got 0"),
+    ("--beams-per-pass", "0", "argument --beams-per-pass: must be ≥ 1, got 0"),
+    ("--max-bounces", "-1", "argument --max-bounces: must be ≥ 0, got -1"),
     ("--passes", "0", "argument --passes: must be ≥ 1, got 0"),
     ("--radius", "-1", "argument --radius"),
     ("--kernel", "gauss", "argument --kernel: invalid choice: 'gauss'"),
