@@ -18,9 +18,9 @@ from typing import Protocol
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
-from beamviz.camera import PinholeCamera
 from beamviz.plan import STAGES, plan_for
 from beamviz.progressive import RunningAverage, radius_at
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import STREAM_CAMERA, STREAM_LENS, pass_rng
 from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass

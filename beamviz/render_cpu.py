@@ -13,16 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
-from beamviz.camera import PinholeCamera
 from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
-from beamviz.hetero.tracking import march_step
 from beamviz.progressive import parallel_radius
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.rng import STREAM_ESTIMATOR, STREAM_SHADOW_RAYS, pass_rng
+from beamviz.shoot.tracking import march_step
 from beamviz.tracing import Walk, walk
 
 

@@ -30,7 +30,6 @@ import moderngl
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
-from beamviz.camera import PinholeCamera
 from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
@@ -46,6 +45,7 @@ from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
 from beamviz.progressive import parallel_radius
 from beamviz.render_cpu import trace_camera
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import (
     STREAM_LIGHT_MAPS,

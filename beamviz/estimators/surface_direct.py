@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from beamviz.hetero.tracking import march_optical_depth, march_step
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIFFUSE, LIGHT_DIRECTIONAL, PreparedScene
 from beamviz.shoot.media import exp_neg
+from beamviz.shoot.tracking import march_optical_depth, march_step
 from beamviz.tracing import walk
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from beamviz.camera import PinholeCamera
+from beamviz.scene.camera import PinholeCamera
 
 
 def pixel_ray_uniforms(camera: PinholeCamera, jitter: tuple[float, float]) -> dict:

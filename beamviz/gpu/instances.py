@@ -14,9 +14,9 @@ from collections.abc import Callable
 import moderngl
 import numpy as np
 
-from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.targets import PassTarget, mat4_bytes
+from beamviz.scene.camera import PinholeCamera
 
 INITIAL_CAPACITY = 4096  # records; the buffer doubles when a pass needs more
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.hetero.tracking import grid_exit, grid_sigma_t
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.tracking import grid_exit, grid_sigma_t
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.camera import PinholeCamera
 from beamviz.hetero.depth_table import march_table
-from beamviz.hetero.tracking import grid_exit, march_step
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.tracking import grid_exit, march_step
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from beamviz.hetero.depth_table import march_table
-from beamviz.hetero.tracking import grid_exit, march_step
 from beamviz.scene.prepare import LIGHT_DIRECTIONAL, LIGHT_POINT, LightTable, MediaTable
 from beamviz.shoot.phase import orthonormal_basis
+from beamviz.shoot.tracking import grid_exit, march_step
 
 MODE_POINT, MODE_SPOT, MODE_DIRECTIONAL = 0, 1, 2  # shared with passes/surface_grid.glsl
 

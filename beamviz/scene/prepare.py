@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from beamviz.camera import PinholeCamera
-from beamviz.hetero.density import noise_grid, trilinear
 from beamviz.raycast import MISS, RayEngine
 from beamviz.scene import geometry
 from beamviz.scene import model as m
+from beamviz.scene.camera import PinholeCamera
+from beamviz.scene.density import noise_grid, trilinear
 from beamviz.scene.load import load_density
 
 VACUUM = -1

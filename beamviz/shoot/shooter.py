@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from beamviz.beams import BEAM_DTYPE, BeamBatch, PointBatch, SurfacePhotonBatch
-from beamviz.hetero.tracking import delta_track
 from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.lights import sample_emission
 from beamviz.shoot.rng import STREAM_SHOOT, pass_rng
+from beamviz.shoot.tracking import delta_track
 
 log = logging.getLogger(__name__)
 

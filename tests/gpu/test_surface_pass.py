@@ -37,7 +37,6 @@ import moderngl
 import numpy as np
 import pytest
 
-from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.gpu.context import expect_gpu
 from beamviz.gpu.passes.surfaces import (
@@ -65,6 +64,7 @@ from beamviz.gpu.targets import CameraTextures
 from beamviz.raycast import RayEngine
 from beamviz.render_cpu import CameraFrame, trace_camera
 from beamviz.resources import data_folder
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.model import Camera, Film, Scene, SpotLight
 from beamviz.scene.prepare import PreparedScene, prepare

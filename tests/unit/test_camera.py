@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from beamviz.camera import PinholeCamera
 from beamviz.scene import model as m
+from beamviz.scene.camera import PinholeCamera
 
 
 def _camera(lens_radius: float) -> PinholeCamera:

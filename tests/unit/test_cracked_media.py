@@ -14,12 +14,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from beamviz.hetero.tracking import delta_track
 from beamviz.raycast import RayEngine
 from beamviz.scene import geometry
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import VACUUM, prepare
 from beamviz.shoot.shooter import shoot_pass
+from beamviz.shoot.tracking import delta_track
 from tests.analytic import fibonacci_sphere
 
 LO, HI = np.array([-1.0, 0.0, -1.0]), np.array([1.0, 2.0, 1.0])

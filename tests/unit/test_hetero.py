@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from beamviz.errors import SceneError
-from beamviz.hetero.density import trilinear
-from beamviz.hetero.tracking import delta_track, march_optical_depth, march_step
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend
+from beamviz.scene.density import trilinear
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.shooter import shoot_pass
+from beamviz.shoot.tracking import delta_track, march_optical_depth, march_step
 from tests.hetero_scenes import BASE, constant_grid_scene, homogeneous_scene, smoke_scene
 
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from beamviz.camera import PinholeCamera
 from beamviz.scene import model as m
+from beamviz.scene.camera import PinholeCamera
 from beamviz.viewer.camera_control import PITCH_LIMIT, ViewCamera
 
 SCENE_CAMERA = m.Camera(position=(0.0, 1.0, 4.0), look_at=(0.0, 0.9, 0.0), up=(0.0, 1.0, 0.0),

@@ -6,13 +6,13 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
+from beamviz.scene.camera import PinholeCamera
 
 SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 COVER_BILLBOARD, COVER_NEAR_PARALLEL = 0, 1  # the pass's two draws (passes/beams.glsl)

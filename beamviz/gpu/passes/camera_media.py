@@ -17,10 +17,10 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, mat4_bytes
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import NULL, VACUUM, PreparedScene
 from beamviz.tracing import MAX_CROSSINGS
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import moderngl
 
-from beamviz.camera import PinholeCamera
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import POINT_INSTANCE_DTYPE, point_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
+from beamviz.scene.camera import PinholeCamera
 
 SURFACE_UNIT, DEPTH_UNIT, SCATTER_UNIT = 0, 1, 2
 

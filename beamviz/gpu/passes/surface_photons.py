@@ -16,7 +16,6 @@ import moderngl
 import numpy as np
 
 from beamviz.beams import SurfacePhotonBatch
-from beamviz.camera import PinholeCamera
 from beamviz.estimators.surface_photons import NORMAL_COS_MIN
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
@@ -30,6 +29,7 @@ from beamviz.gpu.passes.surfaces import (
 )
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import DIFFUSE
 
 #: passes/surface_photons.glsl per-instance attributes (locations 0, 1, 2), tightly packed.

@@ -41,13 +41,13 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from beamviz.camera import PinholeCamera
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, mat4_bytes, to_gl_rows
 from beamviz.raycast import MISS, RayEngine
 from beamviz.scene import model as m
+from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import (
     DIELECTRIC,
     DIFFUSE,
