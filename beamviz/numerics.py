@@ -19,6 +19,10 @@ RADIUS_MIN = 1e-7
 # |g| below which Henyey–Greenstein is evaluated and sampled as isotropic (sampling divides
 # by 2g; SmallUPBP switches evaluation at the same threshold).
 ISOTROPIC_G = 1e-3
+# Surface photons: a photon lights a query point only if their normals (each turned toward
+# its own side: the photon's arrival side, the viewer's side) agree to within 60°, the same
+# face of a surface, allowing for the facets of a tessellated curve.
+NORMAL_COS_MIN = 0.5
 # Gauss–Legendre rule along a near-parallel pair's chord in a grid medium, where the density
 # varies along the beam: the symmetric 4-point nodes ±x_k on [-1, 1] and their weights.
 CHORD_NODES, CHORD_WEIGHTS = np.polynomial.legendre.leggauss(4)
@@ -27,6 +31,7 @@ GLSL_DEFINES: dict[str, float] = {
     "PARALLEL_EPS": PARALLEL_EPS,
     "RADIUS_MIN": RADIUS_MIN,
     "HG_ISOTROPIC_G": ISOTROPIC_G,
+    "NORMAL_COS_MIN": NORMAL_COS_MIN,
     "CHORD_NODE_INNER": float(CHORD_NODES[2]),
     "CHORD_NODE_OUTER": float(CHORD_NODES[3]),
     "CHORD_WEIGHT_INNER": float(CHORD_WEIGHTS[2]),

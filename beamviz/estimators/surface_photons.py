@@ -22,13 +22,10 @@ import numpy as np
 
 from beamviz.beams import SurfacePhotonBatch
 from beamviz.estimators.common import PAIRS_PER_CHUNK, accumulate, kernel_2d
+from beamviz.numerics import NORMAL_COS_MIN
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIFFUSE, PreparedScene
 
-#: A photon lights a query point only if their normals (each turned toward its own side:
-#: the photon's arrival side, the viewer's side) agree to within 60°: the same face of a
-#: surface, allowing for the facets of a tessellated curve. Shared with the GPU as a define.
-NORMAL_COS_MIN = 0.5
 MAX_CELLS_PER_AXIS = 1 << 20  # the grid's cells get wider (never narrower than r) past this
 
 _OFFSETS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)])

@@ -12,7 +12,8 @@ import pytest
 from beamviz.beams import SurfacePhotonBatch
 from beamviz.errors import SceneError
 from beamviz.estimators.common import kernel_2d
-from beamviz.estimators.surface_photons import NORMAL_COS_MIN, photon_radiance
+from beamviz.estimators.surface_photons import photon_radiance
+from beamviz.numerics import NORMAL_COS_MIN
 from beamviz.plan import plan_for
 from beamviz.progressive import radius_at
 from beamviz.render import Renderer

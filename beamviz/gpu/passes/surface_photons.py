@@ -16,7 +16,6 @@ import moderngl
 import numpy as np
 
 from beamviz.beams import SurfacePhotonBatch
-from beamviz.estimators.surface_photons import NORMAL_COS_MIN
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.passes.surfaces import (
@@ -57,7 +56,6 @@ class SurfacePhotonPass(SplatPass):
         self.ctx = ctx
         self.grid = grid
         defines: dict[str, DefineValue] = {
-            "NORMAL_COS_MIN": NORMAL_COS_MIN,
             "TRIANGLE_BINDING": TRIANGLE_BINDING,
             "DISTANCE_UNIT": DISTANCE_UNIT,
             "TRIANGLE_UNIT": TRIANGLE_UNIT,
