@@ -335,24 +335,6 @@ class BackendUnavailableError(Exception):
     """No GL context could be made for the GPU backend."""
 
 
-class _StopRequest:
-    """SIGINT/SIGTERM handler: the first signal lets the pass in flight finish, then the
-    render stops and keeps what it has; a second SIGINT drops the pass in flight."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self.passes_over = False  # once the pass loop has ended, signals are only noted
-
-    def __call__(self, signum: int, frame) -> None:
-        if self.signal is not None and signum == signal.SIGINT and not self.passes_over:
-            raise KeyboardInterrupt
-        self.signal = self.signal or signum
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + (self.signal or signal.SIGINT)
-
-
 def _render_scene(args: argparse.Namespace):
     """The scene a render command names (a file, or `--from` an image's record) with the
     command line's overrides, and the record (or None). Settles --backend and --estimator:
@@ -370,18 +352,8 @@ def _render_scene(args: argparse.Namespace):
     return _apply_overrides(scene, args), record
 
 
-def _render(args: argparse.Namespace) -> int:
-    from beamviz.accuracy.live import LiveError
-    from beamviz.budget import check_memory
-    from beamviz.checkpoint import Checkpoint, scene_hash
-    from beamviz.cluster import NoWorkersLeftError, require_ray
-    from beamviz.progress import progress_bar
-    from beamviz.render import Renderer
-    from beamviz.scene.prepare import prepare
-
-    distributed = args.workers is not None or args.cluster is not None
-    if distributed:
-        require_ray("--cluster" if args.cluster is not None else "--workers")  # before any work
+def _check_render_outputs(args: argparse.Namespace) -> None:
+    """Every output of `render` can be written (before any work is done)."""
     if args.output.suffix.lower() != ".exr":
         raise BeamvizInputError(f"-o {args.output}: the output must end in .exr")
     if args.roi is not None and args.reference is None:
@@ -392,6 +364,21 @@ def _render(args: argparse.Namespace) -> int:
         _check_output(args.png, "--png")
     if args.checkpoint is not None:
         _check_output(args.checkpoint, "--checkpoint")
+
+
+def _render(args: argparse.Namespace) -> int:
+    from beamviz.accuracy.live import LiveError
+    from beamviz.budget import check_memory
+    from beamviz.checkpoint import Checkpoint, scene_hash
+    from beamviz.cluster import NoWorkersLeftError, require_ray
+    from beamviz.render import Renderer
+    from beamviz.render_job import PassBook, StopRequest
+    from beamviz.scene.prepare import prepare
+
+    distributed = args.workers is not None or args.cluster is not None
+    if distributed:
+        require_ray("--cluster" if args.cluster is not None else "--workers")  # before any work
+    _check_render_outputs(args)
     scene, record = _render_scene(args)
     check_memory(scene)
     # The estimator decides the pass images too (bb1d keeps the fingerprint it always had).
@@ -414,7 +401,6 @@ def _render(args: argparse.Namespace) -> int:
         renderer.last_radius = resume.radius
         if distributed:  # one process renders the passes kept ahead again instead
             renderer.restore_ahead(resume.ahead)
-    passes = scene.render.passes
 
     def save_checkpoint() -> None:
         if args.checkpoint is not None and renderer.average.passes:
@@ -422,42 +408,23 @@ def _render(args: argparse.Namespace) -> int:
                        fingerprint, renderer.ahead if distributed else ()
                        ).save(args.checkpoint)
 
-    stop = _StopRequest()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    bar = progress_bar(passes, initial=renderer.average.passes, unit="pass", quiet=args.quiet,
-                       desc=Path(scene.source).stem)
-
-    def on_pass(i: int) -> bool:
-        if live is not None:
-            live.measure(renderer.image)
-            if args.quiet:
-                if i & (i - 1) == 0:  # powers of two: a log-spaced record
-                    print(f"beamviz: pass {i}: {live.describe()}", file=sys.stderr)
-            else:
-                bar.set_postfix_str(live.describe(short=True), refresh=False)
-        bar.update(1)
-        if i % args.checkpoint_every == 0:
-            save_checkpoint()
-        return stop.signal is None
-
-    t1 = time.perf_counter()
-    failure = None
-    try:
-        renderer.run(passes, time_budget=args.time_budget, on_pass=on_pass)
-    except KeyboardInterrupt:
-        stop.signal = signal.SIGINT  # the pass in flight is dropped; the average is intact
-    except NoWorkersLeftError as err:  # the passes merged before the last worker went are kept
-        failure = err
-    finally:
-        stop.passes_over = True  # a further Ctrl-C must not break the writes below
-        bar.close()
-    try:
-        return _finish_render(args, scene, renderer, stop, prepare_s,
-                              time.perf_counter() - t1, save_checkpoint, live, record,
-                              failure)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    with StopRequest().installed() as stop:
+        book = PassBook(renderer, stop, save_checkpoint, args.checkpoint_every, live=live,
+                        quiet=args.quiet, total=scene.render.passes,
+                        desc=Path(scene.source).stem)
+        t1 = time.perf_counter()
+        failure = None
+        try:
+            renderer.run(scene.render.passes, time_budget=args.time_budget, on_pass=book)
+        except KeyboardInterrupt:
+            stop.signal = signal.SIGINT  # the pass in flight is dropped; the average is intact
+        except NoWorkersLeftError as err:  # the passes merged before the last worker went
+            failure = err
+        finally:
+            stop.passes_over = True  # a further Ctrl-C must not break the writes below
+            book.close()
+        return _finish_render(args, renderer, stop, prepare_s, time.perf_counter() - t1,
+                              save_checkpoint, live, record, failure)
 
 
 def _start_cluster(args: argparse.Namespace, scene: m.Scene, prepared):
@@ -476,46 +443,24 @@ def _start_cluster(args: argparse.Namespace, scene: m.Scene, prepared):
         raise BackendUnavailableError(str(err)) from None
 
 
-def _finish_render(args, scene, renderer, stop, prepare_s, render_s,
-                   save_checkpoint, live, record, failure: Exception | None = None) -> int:
+def _finish_render(args, renderer, stop, prepare_s, render_s, save_checkpoint, live, record,
+                   failure: Exception | None = None) -> int:
     """Write the outputs and print the summary of a render that has stopped (`failure`: why
     it could not go on, an error once the outputs are written)."""
-    from beamviz.output.exr import write_exr
-    from beamviz.output.metadata import image_metadata
-    from beamviz.output.png import write_png
+    from beamviz.render_job import summary_lines, write_outputs
 
     interrupted = stop.signal is not None
     done = renderer.average.passes
-    meta = image_metadata(renderer.prepared, passes=done, backend=renderer.backend.name,
-                          estimator=args.estimator,
-                          complete=not interrupted and failure is None)
     if done:
         save_checkpoint()
-        write_exr(args.output, renderer.image, meta)
-        if args.png is not None:
-            write_png(args.png, renderer.image, args.exposure)
+        write_outputs(renderer, args.output, args.png, args.exposure, estimator=args.estimator,
+                      complete=not interrupted and failure is None)
     renderer.close()
-    c = renderer.counters.values
-    stages = {"prepare": prepare_s, "shoot": c["Time/shoot s"]}
-    stages.update(getattr(renderer.backend, "stage_seconds", None)
-                  or {renderer.backend.name: c[f"Time/{renderer.backend.name} s"]})
-    print(
-        f"beamviz: {done} passes, {int(c['Shooter/beams'])} beams "
-        f"({int(c['Shooter/light paths'])} light paths), {renderer.backend.name} backend, "
-        f"{render_s:.2f} s: " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items())
-        + f"; final radius {renderer.last_radius:.3g} m"
-        + (f", surface photons' {renderer.surface_radius(done):.3g} m"
-           if done and renderer.plan.surface_photons.on else "")
-        + (f"; wrote {args.output}" if done else "; nothing written (no pass finished)")
-        + (f"; remade from {record.path}" if record is not None else ""),
-        file=sys.stderr,
-    )
-    if live is not None and done:
-        print(f"beamviz: error after {done} passes against {args.reference}: "
-              f"{live.describe()}", file=sys.stderr)
-    print(f"beamviz: counters: {renderer.counters.summary()}", file=sys.stderr)
-    print("beamviz: simulated:\n" + "\n".join(
-        f"  {line}" for line in renderer.plan.describe().splitlines()), file=sys.stderr)
+    for line in summary_lines(renderer, prepare_s=prepare_s, render_s=render_s,
+                              output=args.output,
+                              remade_from=record.path if record is not None else None,
+                              live=live, reference=args.reference):
+        print(line, file=sys.stderr)
     if failure is not None:
         held = f"{args.output} holds {done} passes" if done else "nothing written"
         print(f"beamviz: error: {failure}; {held}", file=sys.stderr)

@@ -28,7 +28,7 @@ LAYERS = (
     ("beamviz.render_gpu",),
     ("beamviz.render",),
     ("beamviz.compare", "beamviz.bench", "beamviz.accuracy", "beamviz.cluster",
-     "beamviz.viewer"),
+     "beamviz.viewer", "beamviz.render_job"),
     ("beamviz.cli",),
 )
 ENTRY_POINTS = {"beamviz.viewer.__main__"}  # `python -m` shims of the command line
