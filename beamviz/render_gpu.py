@@ -33,11 +33,11 @@ from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
-from beamviz.gpu.layouts import pack_beams, pack_points
+from beamviz.gpu.layouts import pack_beams, pack_points, pack_surface_photons
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.gpu.passes.camera_media import CameraMediaPass
 from beamviz.gpu.passes.points import PointSplatPass
-from beamviz.gpu.passes.surface_photons import SurfacePhotonPass, pack_surface_photons
+from beamviz.gpu.passes.surface_photons import SurfacePhotonPass
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget

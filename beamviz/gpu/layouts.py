@@ -1,16 +1,21 @@
 """GPU data layouts, with Python as their single source of truth (STYLE.md rule 4).
 
-`BEAM_INSTANCE_DTYPE` is the per-instance vertex format of passes/beams.glsl and
-`POINT_INSTANCE_DTYPE` that of passes/points.glsl; each one's field order is the attribute
-location order. Every eye-relative quantity is formed in float64 on the CPU and only then
-rounded to float32, so precision holds far from the origin (theory.md §6).
+- Per-instance vertex formats: `BEAM_INSTANCE_DTYPE` (passes/beams.glsl),
+  `POINT_INSTANCE_DTYPE` (passes/points.glsl) and `SURFACE_PHOTON_INSTANCE_DTYPE`
+  (passes/surface_photons.glsl); each one's field order is the attribute location order.
+- Block records of the surface passes, laid out by `glsl_struct` from their GLSL member
+  types under std140 or std430 rules (no byte offset is written by hand), and the binding
+  points, texture units and codes that reach GLSL as defines.
+
+Every eye-relative quantity is formed in float64 on the CPU and only then rounded to
+float32, so precision holds far from the origin (theory.md §6).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from beamviz.beams import BeamBatch, PointBatch
+from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.scene.prepare import MediaTable
 
 BEAM_INSTANCE_DTYPE = np.dtype([
@@ -102,3 +107,94 @@ def pack_points(points: PointBatch, eye: np.ndarray, media: MediaTable) -> np.nd
         out["flux"] = points["power"]
         out["g"] = media.g[points["medium"]]
     return out
+
+
+#: passes/surface_photons.glsl per-instance attributes (locations 0, 1, 2), tightly packed.
+SURFACE_PHOTON_INSTANCE_DTYPE = np.dtype([
+    ("position", np.float32, 3),  # photon minus eye, m (the subtraction in float64)
+    ("normal", np.float32, 3),    # unit normal turned toward the photon's arrival side
+    ("flux", np.float32, 3),      # incident flux Φ, W
+])
+
+
+def pack_surface_photons(photons: SurfacePhotonBatch, eye: np.ndarray) -> np.ndarray:
+    """Instances (N,) of SURFACE_PHOTON_INSTANCE_DTYPE, eye-relative (float64, then float32)."""
+    out = np.zeros(len(photons), SURFACE_PHOTON_INSTANCE_DTYPE)
+    out["position"] = photons["position"] - np.asarray(eye, float)
+    out["normal"] = photons["normal"]
+    out["flux"] = photons["power"]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Block records shared with GLSL
+
+STD140, STD430 = "std140", "std430"
+# GLSL member type -> (base alignment, size, numpy format); a vec3 aligns like a vec4 but
+# occupies 12 bytes, so a following scalar fills its fourth slot.
+_GLSL_TYPES = {
+    "float": (4, 4, np.float32),
+    "int": (4, 4, np.int32),
+    "vec3": (16, 12, (np.float32, 3)),
+    "vec4": (16, 16, (np.float32, 4)),
+}
+
+
+def glsl_struct(members: list[tuple[str, str]], layout: str) -> np.dtype:
+    """The numpy dtype of one element of an array of the GLSL struct `members` ((name, GLSL
+    type) in declaration order) under `layout`: each member at the next multiple of its base
+    alignment; the element size rounded up to the struct's alignment, which std140 raises
+    to 16 bytes (a vec4) and std430 leaves at its largest member's."""
+    names, formats, offsets = [], [], []
+    offset, struct_align = 0, 4
+    for name, glsl_type in members:
+        align, size, fmt = _GLSL_TYPES[glsl_type]
+        offset = -(-offset // align) * align
+        names.append(name)
+        formats.append(fmt)
+        offsets.append(offset)
+        offset += size
+        struct_align = max(struct_align, align)
+    if layout == STD140:
+        struct_align = max(struct_align, 16)
+    itemsize = -(-offset // struct_align) * struct_align
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": itemsize})
+
+
+#: passes/surface_common.glsl TriangleRecord (SSBO TriangleBlock): the geometric normal and
+#: the shading normals at the three corners (PreparedScene.vertex_normal).
+TRIANGLE_RECORD_DTYPE = glsl_struct([
+    ("normal", "vec3"), ("kind", "int"), ("albedo", "vec3"),
+    ("normal_a", "vec3"), ("normal_b", "vec3"), ("normal_c", "vec3"),
+], STD430)
+
+#: passes/shadow_lookup.glsl LightRecord (uniform block LightBlock).
+LIGHT_RECORD_DTYPE = glsl_struct([
+    ("position", "vec3"), ("kind", "int"), ("direction", "vec3"), ("cos_max", "float"),
+    ("intensity", "vec3"), ("aperture_radius", "float"), ("map_right", "vec3"),
+    ("map_scale", "float"), ("map_up", "vec3"), ("texel_a", "float"), ("map_back", "vec3"),
+    ("texel_b", "float"), ("map_mode", "int"), ("map_resolution", "int"),
+], STD140)
+
+#: passes/surface_media.glsl RegionRecord (uniform block RegionBlock).
+REGION_RECORD_DTYPE = glsl_struct([
+    ("lo", "vec3"), ("kind", "int"), ("hi", "vec3"), ("radius", "float"),
+    ("sigma_t", "vec3"), ("plane_first", "int"), ("plane_count", "int"),
+], STD140)
+
+#: passes/surface_media.glsl planes[] (SSBO PlaneBlock): a vec4 (unit normal, offset).
+PLANE_DTYPE = glsl_struct([("normal", "vec3"), ("offset", "float")], STD430)
+
+# Bindings, units and codes of the surface passes (defines of their programs).
+POSITION_LOCATION = 0
+TRIANGLE_BINDING, PLANE_BINDING, VERTEX_BINDING = 0, 1, 2  # shader storage blocks
+LIGHT_BINDING, REGION_BINDING = 0, 1  # uniform blocks
+DISTANCE_UNIT, TRIANGLE_UNIT, CAMERA_DEPTH_UNIT, GRID_DEPTH_UNIT, SHADOW_UNIT = 0, 1, 2, 3, 4
+# Light-space grid maps follow the shadow maps' units: LIGHT_DEPTH_UNIT = SHADOW_UNIT + lights.
+
+MAX_LIGHTS = 8  # size of the light block and of the shadow sampler array
+MAX_MEDIUM_REGIONS = 8  # size of the region block
+
+MAP_PERSPECTIVE, MAP_CUBE, MAP_ORTHOGRAPHIC = 0, 1, 2
+REGION_BOX, REGION_POLYTOPE = 0, 1

@@ -634,3 +634,15 @@ def _diagnose(line: str, source_map: SourceMap) -> ShaderDiagnostic | None:
     if k == 0 and 0 < number <= len(source_map.preamble):
         message += f" (generated line: {source_map.preamble[number - 1]!r})"
     return ShaderDiagnostic(source_map.files[k], number, message, source_map.include_chain(k))
+
+
+def set_uniform(program, name: str, value: object) -> None:
+    """Set a uniform the driver kept (it drops those a variant of the program never reads)."""
+    if name in program:
+        program[name].value = value
+
+
+def write_uniform(program, name: str, data: np.ndarray) -> None:
+    """Write a float uniform array the driver kept, as float32."""
+    if name in program:
+        program[name].write(np.ascontiguousarray(data, np.float32).tobytes())

@@ -53,12 +53,10 @@ class PinholeCamera:
     @staticmethod
     def from_scene(camera: m.Camera, film: m.Film) -> PinholeCamera:
         eye = np.asarray(camera.position, float)
-        forward = np.asarray(camera.look_at, float) - eye
-        look_distance = float(np.linalg.norm(forward))
-        forward /= look_distance
-        right = np.cross(forward, np.asarray(camera.up, float))
-        right /= np.linalg.norm(right)
-        up = np.cross(right, forward)
+        view = np.asarray(camera.look_at, float) - eye
+        look_distance = float(np.linalg.norm(view))
+        right, up, back = view_basis(view, np.asarray(camera.up, float))
+        forward = -back
         focus = camera.focus_distance if camera.focus_distance is not None else look_distance
         return PinholeCamera(eye, forward, right, up, float(np.tan(np.radians(camera.fov) / 2)),
                              film.width, film.height, camera.lens_radius, float(focus))
@@ -131,6 +129,21 @@ class PinholeCamera:
         """Projection × rotation for positions given relative to the eye (x - eye), so that
         float32 GPU coordinates stay precise far from the origin (theory.md §6)."""
         return self.projection(near, far, jitter) @ self._look_from(np.zeros(3))
+
+
+def view_basis(forward: np.ndarray, up_hint: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) whose rows are right, up, back (= -forward, normalised): world ->
+    view axes. An up hint parallel to `forward` falls back to the x axis, then the z axis
+    (a light's map may point anywhere; a scene camera's up is checked by the loader)."""
+    forward = forward / np.linalg.norm(forward)
+    right = np.cross(forward, up_hint)
+    if np.linalg.norm(right) < 1e-6:
+        right = np.cross(forward, np.array([1.0, 0.0, 0.0]))
+        if np.linalg.norm(right) < 1e-6:
+            right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return np.stack([right, up, -forward])
 
 
 def _column_vectors(matrix: np.ndarray) -> np.ndarray:

@@ -39,9 +39,7 @@ import pytest
 
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.gpu.context import expect_gpu
-from beamviz.gpu.passes.surfaces import (
-    CUBE_ATLAS,
-    FOOTPRINT_RAYS,
+from beamviz.gpu.layouts import (
     LIGHT_RECORD_DTYPE,
     MAP_CUBE,
     MAP_ORTHOGRAPHIC,
@@ -50,16 +48,19 @@ from beamviz.gpu.passes.surfaces import (
     REGION_BOX,
     REGION_POLYTOPE,
     REGION_RECORD_DTYPE,
+    TRIANGLE_RECORD_DTYPE,
+)
+from beamviz.gpu.medium_regions import _polytope, medium_regions
+from beamviz.gpu.passes.surfaces import SurfacePass
+from beamviz.gpu.shaders import ShaderLibrary
+from beamviz.gpu.shadow_maps import (
+    CUBE_ATLAS,
+    FOOTPRINT_RAYS,
     SHADOW_MAX_RESOLUTION,
     SHADOW_MIN_RESOLUTION,
     TEXELS_PER_PIXEL,
-    TRIANGLE_RECORD_DTYPE,
-    SurfacePass,
-    _polytope,
-    medium_regions,
     shadow_map_resolution,
 )
-from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures
 from beamviz.raycast import RayEngine
 from beamviz.render_cpu import CameraFrame, trace_camera

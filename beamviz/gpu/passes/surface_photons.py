@@ -15,37 +15,21 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from beamviz.beams import SurfacePhotonBatch
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
-from beamviz.gpu.passes.surfaces import (
+from beamviz.gpu.layouts import (
     CAMERA_DEPTH_UNIT,
     DISTANCE_UNIT,
     GRID_DEPTH_UNIT,
+    SURFACE_PHOTON_INSTANCE_DTYPE,
     TRIANGLE_BINDING,
     TRIANGLE_UNIT,
-    SurfacePass,
 )
+from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import DIFFUSE
-
-#: passes/surface_photons.glsl per-instance attributes (locations 0, 1, 2), tightly packed.
-SURFACE_PHOTON_INSTANCE_DTYPE = np.dtype([
-    ("position", np.float32, 3),  # photon minus eye, m (the subtraction in float64)
-    ("normal", np.float32, 3),    # unit normal turned toward the photon's arrival side
-    ("flux", np.float32, 3),      # incident flux Φ, W
-])
-
-
-def pack_surface_photons(photons: SurfacePhotonBatch, eye: np.ndarray) -> np.ndarray:
-    """Instances (N,) of SURFACE_PHOTON_INSTANCE_DTYPE, eye-relative (float64, then float32)."""
-    out = np.zeros(len(photons), SURFACE_PHOTON_INSTANCE_DTYPE)
-    out["position"] = photons["position"] - np.asarray(eye, float)
-    out["normal"] = photons["normal"]
-    out["flux"] = photons["power"]
-    return out
 
 
 class SurfacePhotonPass(SplatPass):
