@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from beamviz.raycast import MISS
 from beamviz.scene.prepare import (
     DIELECTRIC,
     DIFFUSE,
@@ -19,6 +20,7 @@ from beamviz.scene.prepare import (
     MIRROR,
     PreparedScene,
 )
+from beamviz.tracing import walk
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,7 @@ class Plan:
     shadow_maps: Effect
     depth_of_field: Effect
     surface_photons: Effect
+    camera_paths: Effect
 
     def stages(self) -> dict[str, Effect]:
         return dict(self.__dict__)
@@ -107,7 +110,59 @@ def plan_for(prepared: PreparedScene) -> Plan:
     specular = int(np.sum(np.isin(prepared.surfaces.kind, (MIRROR, DIELECTRIC))))
     photons = _surface_photons(prepared, diffuse=diffuse, specular=specular,
                                scattering=scattering, lit=lit)
-    return Plan(beams, multi, surface, atten, hetero, shadows, dof, photons)
+    return Plan(beams, multi, surface, atten, hetero, shadows, dof, photons,
+                _camera_paths(prepared, specular))
+
+
+PROBE_RAYS = 128  # pixel rays along each image side that look for visible delta surfaces
+_PROBED: dict[int, tuple[PreparedScene, np.ndarray]] = {}  # the last views probed, by id
+PROBES_KEPT = 4
+
+
+def visible_specular(prepared: PreparedScene) -> np.ndarray:
+    """Indices of the mirror and dielectric surfaces the camera sees directly, probed with
+    up to PROBE_RAYS² pixel-centre rays (through null surfaces and medium boundaries). The
+    plan is made every pass, so the answer is kept for the last few prepared views."""
+    kept = _PROBED.get(id(prepared))
+    if kept is not None and kept[0] is prepared:
+        return kept[1]
+    seen = _probe(prepared)
+    _PROBED[id(prepared)] = (prepared, seen)
+    while len(_PROBED) > PROBES_KEPT:
+        _PROBED.pop(next(iter(_PROBED)))
+    return seen
+
+
+def _probe(prepared: PreparedScene) -> np.ndarray:
+    cam = prepared.camera
+    xs = np.linspace(0.5, cam.width - 0.5, min(cam.width, PROBE_RAYS))
+    ys = np.linspace(0.5, cam.height - 0.5, min(cam.height, PROBE_RAYS))
+    x, y = np.meshgrid(xs, ys)
+    directions = cam.directions_at(x.ravel(), y.ravel())
+    origins = np.broadcast_to(cam.position, directions.shape)
+    seen = walk(prepared, origins, directions, np.full(len(directions), prepared.camera_medium))
+    hit = seen.end_triangle[seen.end_triangle != MISS]
+    surf = np.unique(prepared.triangle_surface[hit])
+    return surf[np.isin(prepared.surfaces.kind[surf], (MIRROR, DIELECTRIC))]
+
+
+def _camera_paths(prepared: PreparedScene, specular: int) -> Effect:
+    """Camera rays go on through the mirrors and dielectrics the camera sees
+    (beamviz/camera_paths.py); none of that work is done when none is seen."""
+    depth = prepared.settings.camera_depth
+    if depth == 0:
+        return Effect(False, "camera_depth = 0: camera rays stop at the first surface")
+    if not specular:
+        return Effect(False, "no mirror or dielectric surface")
+    seen = visible_specular(prepared)
+    if len(seen) == 0:
+        return Effect(False, f"the camera sees none of the {specular} mirror/dielectric "
+                             "surface(s)")
+    kinds = {MIRROR: "mirror", DIELECTRIC: "dielectric"}
+    labels = [f"{prepared.surfaces.labels[i]} ({kinds[int(prepared.surfaces.kind[i])]})"
+              for i in seen]
+    return Effect(True, f"up to {depth} specular events per camera path, through "
+                        f"{', '.join(labels)}")
 
 
 def _surface_photons(prepared: PreparedScene, *, diffuse: int, specular: int,

@@ -2,23 +2,28 @@
 
 Medium radiance comes from the Beam×Beam 1D estimator against every camera ray; surfaces add
 direct light from the lights and indirect light from surface photons; all are attenuated
-along the camera ray through every medium it crosses. This is the ground truth the GPU
+along the camera ray through every medium it crosses. Where the plan says so, the rays go on
+through mirrors and dielectrics (beamviz/camera_paths.py). This is the ground truth the GPU
 backend is compared with.
 """
 
 from __future__ import annotations
 
+import time
+from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
+from beamviz.camera_paths import check_estimator, specular_image
 from beamviz.estimators import registry
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.hetero.tracking import march_step
+from beamviz.plan import plan_for
 from beamviz.progressive import parallel_radius
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
@@ -104,8 +109,11 @@ class CpuBackend:
     def __init__(self, prepared: PreparedScene, estimator: str = "bb1d") -> None:
         self.prepared = prepared
         self.estimator = registry.check_supported(estimator, prepared.media, "cpu")
+        check_estimator(estimator, prepared)
         self.blur_dimension = self.estimator.dimension
         self.needs_points = self.estimator.needs_points
+        self.camera_paths = plan_for(prepared).camera_paths.on
+        self.stage_seconds: dict[str, float] = defaultdict(float)
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -117,6 +125,7 @@ class CpuBackend:
         `camera` (default the scene's; a lens camera for depth of field)."""
         p = self.prepared
         cam = p.camera if camera is None else camera
+        t0 = time.perf_counter()
         rng = pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR)
         shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
         frame = trace_camera(p, jitter, march_offset=float(rng.random()), camera=cam,
@@ -127,8 +136,17 @@ class CpuBackend:
             points if points is not None else PointBatch.concatenate([]), p.media, radius,
             p.settings.kernel, rng, frame.grid_depth,
             parallel_radius=parallel_radius(radius, p.settings.radius))
-        radiance = self.estimator.evaluate(inputs)
-        return (radiance + frame.surface).reshape(cam.height, cam.width, 3)
+        radiance = self.estimator.evaluate(inputs) + frame.surface
+        t1 = time.perf_counter()
+        if self.camera_paths:
+            radiance += specular_image(
+                p, cam.position, frame.directions, frame.walk, frame.grid_depth, pass_index,
+                beams, radius, parallel_radius=inputs.parallel_radius,
+                surface_photons=surface_photons, surface_radius=surface_radius,
+                shadow_offset=shadow_offset)
+        self.stage_seconds["primary rays"] += t1 - t0
+        self.stage_seconds["camera paths"] += time.perf_counter() - t1
+        return radiance.reshape(cam.height, cam.width, 3)
 
     def pack_ahead(self, batches: tuple, camera: PinholeCamera) -> None:
         """Nothing to prepare: the CPU reads the batches as they are."""

@@ -1,4 +1,6 @@
-"""Beam×Beam 1D (the PPB estimator, theory.md §2.9) for a pinhole camera, float64, dense.
+"""Beam×Beam 1D (the PPB estimator, theory.md §2.9), float64, over the (ray, beam) pairs the
+spatial index proposes (estimators/spatial.py): pixel rays from one eye, or camera segments
+after mirrors and dielectrics (theory.md §12) from their own origins.
 
 For camera ray x_c + t ω_c and beam x_b + v ω_b, with w0 = x_b - x_c, cos = ω_c·ω_b and
 sin²θ = 1 - cos²:
@@ -6,7 +8,7 @@ sin²θ = 1 - cos²:
     v_b = ((w0·ω_c) cos - w0·ω_b) / sin²θ     (closest point on the beam)
     u   = |ω_c · (ω_b × w0)| / sinθ           (distance between the lines)
 These are the §2.9 cross-product forms rewritten with (a×b)·(c×d) = (a·c)(b·d) - (a·d)(b·c),
-so that every pixel-beam pair costs three dot products (matrix products over the chunk).
+so that every candidate pair costs a few dot products.
     L_m += K_r(u) σs f(ω_b, -ω_c) Φ_b Tr_c(t_b) Tr_b(v_b) / sinθ
 for u < r, 0 < t_b < s (the first visible surface) and 0 < v_b < ℓ_b.
 
@@ -31,14 +33,13 @@ from __future__ import annotations
 import numpy as np
 
 from beamviz.beams import BeamBatch
+from beamviz.estimators.spatial import RayBins, segment_pairs
 from beamviz.hetero.depth_table import DepthTable
 from beamviz.numerics import CHORD_NODES, CHORD_WEIGHTS, PARALLEL_EPS
 from beamviz.scene.prepare import MediaTable
 from beamviz.shoot.media import exp_neg
 from beamviz.shoot.phase import hg_eval
 from beamviz.tracing import Walk
-
-PAIRS_PER_CHUNK = 1 << 21
 
 
 def kernel_1d(u: np.ndarray, r: float, kernel: str) -> np.ndarray:
@@ -61,15 +62,16 @@ def _camera_optical_depth(walk: Walk, ray: np.ndarray, sigma_t: np.ndarray,
     return np.einsum("pk,pkc->pc", steps, table[walk.medium[ray]])
 
 
-def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: BeamBatch,
-                    media: MediaTable, radius: float, kernel: str = "box",
+def medium_radiance(origins: np.ndarray, directions: np.ndarray, walk: Walk,
+                    beams: BeamBatch, media: MediaTable, radius: float, kernel: str = "box",
                     grid_depth: DepthTable | None = None, *,
                     parallel_radius: float | None = None) -> np.ndarray:
-    """Medium radiance (R, 3) along R camera rays from `eye` against every beam.
+    """Medium radiance (R, 3) along R camera rays against the beams that come near them.
 
     Parameters
     ----------
-    eye : (3,) float64, shared origin of the rays.
+    origins : (3,) float64, the eye all rays share (primary rays), or (R, 3) float64, one
+        origin per ray (camera segments after a specular event).
     directions : (R, 3) float64 unit ray directions.
     walk : the rays' media and first visible surface (`beamviz.tracing.walk`).
     beams : the pass's beams; their power is already divided by the pass's path count.
@@ -79,60 +81,86 @@ def medium_radiance(eye: np.ndarray, directions: np.ndarray, walk: Walk, beams: 
     grid_depth : the rays' ray-marched optical depth through grid media (required when any
         medium is a grid). Beams in grid media are short (delta tracking), so their Tr_b/pdf
         is 1, and σs is taken at the blur point from the density.
+
+    Candidate (ray, beam) pairs come from the spatial index (`spatial.RayBins` for rays from
+    one eye, `spatial.segment_pairs` otherwise); only pairs whose lines pass within
+    max(radius, parallel_radius) of each other can contribute, and the index lists them all.
     """
     n_rays = len(directions)
     out = np.zeros((n_rays, 3))
     if len(beams) == 0 or n_rays == 0:
         return out
-    omega_b, length = beams["direction"], beams["length"]
-    w0 = beams["origin"] - eye
-    b_dot = np.einsum("bc,bc->b", w0, omega_b)
-    m = np.cross(omega_b, w0)
-    foot = w0 - b_dot[:, None] * omega_b  # P: foot of the eye's perpendicular, eye-relative
+    r_par = parallel_radius or radius
+    origins = np.asarray(origins, float)
+    shared = origins.ndim == 1
     medium = beams["medium"]
     flux = beams["power"] * media.sigma_s[medium]  # Φ_b σs (× density at the blur point)
-    grid_beam = media.heterogeneous[medium]
-    sigma_t_beam = media.sigma_t_uniform[medium]  # zero for short beams in grid media
-    rows_per_chunk = max(1, PAIRS_PER_CHUNK // len(beams))
-    r2 = radius * radius
-    for start in range(0, n_rays, rows_per_chunk):
-        wc = directions[start:start + rows_per_chunk]
-        cos = wc @ omega_b.T  # (R, B) dot products by BLAS; everything else only on survivors
-        c = wc @ m.T
-        sin2 = 1.0 - cos * cos
-        # u < r  <=>  c² < r² sin²θ; together with the parallel guard this culls most pairs.
-        near = sin2 < PARALLEL_EPS
-        if near.any():
-            ray, beam = np.nonzero(near)
-            _near_parallel(out, eye, wc[ray], ray + start, beam, cos[ray, beam], sin2[ray, beam],
-                           beams, b_dot, foot, flux, walk, media, parallel_radius or radius,
-                           grid_depth)
-        ray, beam = np.nonzero((c * c < r2 * sin2) & ~near)
-        if len(ray) == 0:
-            continue
-        cos, sin2, c = cos[ray, beam], sin2[ray, beam], c[ray, beam]
-        a = np.einsum("pc,pc->p", wc[ray], w0[beam])
-        t_b = (a - b_dot[beam] * cos) / sin2
-        v_b = (a * cos - b_dot[beam]) / sin2
-        ray = ray + start
-        ok = (t_b > 0) & (t_b < walk.end_t[ray]) & (v_b > 0) & (v_b < length[beam])
-        ray, beam, cos, sin2, c, t_b, v_b = (x[ok] for x in (ray, beam, cos, sin2, c, t_b, v_b))
-        sin = np.sqrt(sin2)
-        # Phase argument: scattering from ω_b into -ω_c, so 1 - cos θ = 1 + ω_c·ω_b, written
-        # as sin²θ/(1 - ω_c·ω_b) when the beam comes at the eye (no cancellation).
-        one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
-        weight = kernel_1d(np.abs(c) / sin, radius, kernel) * hg_eval(one_minus,
-                                                                      media.g[medium[beam]]) / sin
-        tau = _optical_depth(walk, media, grid_depth, ray, t_b, v_b, sigma_t_beam[beam])
-        scale = flux[beam]
-        sel = np.flatnonzero(grid_beam[beam])
-        if len(sel):
-            blur_point = eye + w0[beam[sel]] + v_b[sel, None] * omega_b[beam[sel]]
-            scale[sel] *= media.grid_density(medium[beam[sel]], blur_point)[:, None]
-        with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
-            contrib = weight[:, None] * exp_neg(tau) * scale
-        _accumulate(out, ray, contrib)
+    reach = max(radius, r_par)
+    if shared:
+        candidates = RayBins(origins, directions).segment_pairs(
+            beams["origin"], beams["direction"], beams["length"], reach)
+    else:
+        ends = np.where(np.isfinite(walk.end_t), walk.end_t, np.inf)
+        candidates = segment_pairs(origins, directions, ends, beams["origin"],
+                                   beams["direction"], beams["length"], reach)
+    for ray, beam in candidates:
+        eye = origins if shared else origins[ray]
+        _pairs(out, eye, directions[ray], ray, beam, beams, flux, walk, media, radius, r_par,
+               kernel, grid_depth)
     return out
+
+
+def _pairs(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
+           beam: np.ndarray, beams: BeamBatch, flux: np.ndarray, walk: Walk, media: MediaTable,
+           radius: float, r_par: float, kernel: str, grid_depth: DepthTable | None) -> None:
+    """Add the estimate of candidate pairs (ray, beam) (P,) to `out`; eye is (3,) or the
+    pairs' ray origins (P, 3), wc their ray directions (P, 3)."""
+    omega_b = beams["direction"][beam]
+    w0 = beams["origin"][beam] - eye
+    cos = np.einsum("pc,pc->p", wc, omega_b)
+    sin2 = 1.0 - cos * cos
+    b_dot = np.einsum("pc,pc->p", w0, omega_b)
+    c = np.einsum("pc,pc->p", wc, np.cross(omega_b, w0))
+    near = sin2 < PARALLEL_EPS
+    if near.any():
+        k = np.flatnonzero(near)
+        _near_parallel(out, eye if eye.ndim == 1 else eye[k], wc[k], ray[k], beam[k], cos[k],
+                       sin2[k], beams, b_dot[k], w0[k] - b_dot[k, None] * omega_b[k], flux,
+                       walk, media, r_par, grid_depth)
+    # u < r  <=>  c² < r² sin²θ
+    keep = np.flatnonzero((c * c < radius * radius * sin2) & ~near)
+    if len(keep) == 0:
+        return
+    ray, beam, cos, sin2, c, b_dot, wc, w0, omega_b = (
+        x[keep] for x in (ray, beam, cos, sin2, c, b_dot, wc, w0, omega_b))
+    a = np.einsum("pc,pc->p", wc, w0)
+    t_b = (a - b_dot * cos) / sin2
+    v_b = (a * cos - b_dot) / sin2
+    ok = (t_b > 0) & (t_b < walk.end_t[ray]) & (v_b > 0) & (v_b < beams["length"][beam])
+    if not ok.any():
+        return
+    ray, beam, cos, sin2, c, t_b, v_b, w0, omega_b = (
+        x[ok] for x in (ray, beam, cos, sin2, c, t_b, v_b, w0, omega_b))
+    if eye.ndim == 2:
+        eye = eye[keep][ok]
+    medium = beams["medium"][beam]
+    sin = np.sqrt(sin2)
+    # Phase argument: scattering from ω_b into -ω_c, so 1 - cos θ = 1 + ω_c·ω_b, written
+    # as sin²θ/(1 - ω_c·ω_b) when the beam comes at the eye (no cancellation).
+    one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
+    weight = kernel_1d(np.abs(c) / sin, radius, kernel) * hg_eval(one_minus,
+                                                                  media.g[medium]) / sin
+    tau = _optical_depth(walk, media, grid_depth, ray, t_b, v_b,
+                         media.sigma_t_uniform[medium])  # zero σt for short grid beams
+    scale = flux[beam]
+    sel = np.flatnonzero(media.heterogeneous[medium])
+    if len(sel):
+        origin = eye if eye.ndim == 1 else eye[sel]
+        blur_point = origin + w0[sel] + v_b[sel, None] * omega_b[sel]
+        scale[sel] *= media.grid_density(medium[sel], blur_point)[:, None]
+    with np.errstate(under="ignore"):  # light lost in thick media flushes to zero
+        contrib = weight[:, None] * exp_neg(tau) * scale
+    _accumulate(out, ray, contrib)
 
 
 def _accumulate(out: np.ndarray, ray: np.ndarray, contrib: np.ndarray) -> None:
@@ -157,10 +185,9 @@ def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.nda
                    b_dot: np.ndarray, foot: np.ndarray, flux: np.ndarray, walk: Walk,
                    media: MediaTable, radius: float, grid_depth: DepthTable | None) -> None:
     """Add the Beam×Beam 2D estimate (module docstring) of near-parallel pairs to `out`;
-    b_dot, foot and flux are per beam (w0·ω_b, P and Φ_b σs, as `medium_radiance` makes
-    them), the rest per pair."""
-    b_dot = b_dot[beam]
-    p = foot[beam]
+    flux is per beam (Φ_b σs), the rest per pair: eye (3,) or (P, 3) the ray origins, b_dot
+    = w0·ω_b and foot = P, the foot of the origin's perpendicular onto the beam line."""
+    p = foot
     pc = np.einsum("pc,pc->p", p, wc)
     offset = np.cross(p, wc)
     dist2 = np.einsum("pc,pc->p", offset, offset)
@@ -176,6 +203,8 @@ def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.nda
         return
     ray, beam, cos, sin2, pc, z0, z1, b_dot, p = (
         x[keep] for x in (ray, beam, cos, sin2, pc, z0, z1, b_dot, p))
+    if eye.ndim == 2:
+        eye = eye[keep]
     medium = beams["medium"][beam]
     sigma_t_beam = media.sigma_t_uniform[medium]
     one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
@@ -197,7 +226,8 @@ def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.nda
         tau = _optical_depth(walk, media, grid_depth, rays, z * cos[k] + pc[k], z - b_dot[k],
                              np.broadcast_to(sigma_t_beam[k], (len(z), 3)))
         density = media.grid_density(np.full(len(z), medium[k]),
-                                     eye + p[k] + z[:, None] * beams["direction"][beam[k]])
+                                     (eye if eye.ndim == 1 else eye[k]) + p[k]
+                                     + z[:, None] * beams["direction"][beam[k]])
         chord[k] = 0.5 * span[k] * (CHORD_WEIGHTS * density) @ exp_neg(tau)
     with np.errstate(under="ignore"):
         contrib = weight[:, None] * flux[beam] * chord

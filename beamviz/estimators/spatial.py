@@ -19,6 +19,12 @@ within r of a piece lie in the box of its two projected ends grown by r W / z_mi
 superset; each estimator then applies its exact support test. Directions spread wider than
 d·f < MIN_FORWARD (> 78° off their mean) fall back to testing every pair.
 
+Camera segments after a mirror or a dielectric (theory.md §12) share no eye. For them,
+`segment_pairs` cuts both the segments and the beams into pieces no longer than L and
+finds the pieces whose centres lie within L + r of each other with a k-d tree (scipy): two
+points of two pieces are at most L/2 from their centres, so every pair of segments that
+comes within r is listed (and some that do not).
+
 Measured (spotlight_fog, 128×128, one pass): 50.6k points, 0.2–0.5 s per point estimator
 against ~125 s for all pairs; 26k beams, 9.4M candidates for 3.1M surviving pairs out of
 428M, 4–12 s per beam estimator against 40–50 s for all pairs (docs/estimators.md).
@@ -29,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 MIN_FORWARD = 0.2  # rays with d·f below this (> 78° off the mean) disable the grid
 RAYS_PER_CELL = 4  # target occupancy of a grid cell
@@ -37,6 +44,8 @@ MAX_PIECES = 256  # pieces per beam at most (very long beams get longer pieces)
 PIECE_CELLS = 2.0  # or as long as this many grid cells seen at the piece's nearest depth
 CANDIDATES_PER_CHUNK = 1 << 20  # candidate pairs yielded at once
 OWNER_TABLE = 1 << 22  # int64 entries of the duplicate-merging table (32 MB)
+MAX_SEGMENT_PIECES = 1 << 21  # pieces of segments and beams together (longer pieces beyond)
+QUERY_PIECES = 1 << 15  # segment pieces queried against the beam tree at once
 
 
 class RayBins:
@@ -269,3 +278,65 @@ def _all_pairs(n_rays: int, n: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     for s in range(0, n, per):
         prims = np.arange(s, min(n, s + per))
         yield (np.tile(np.arange(n_rays), len(prims)), np.repeat(prims, n_rays))
+
+
+def segment_pairs(ray_origin: np.ndarray, ray_direction: np.ndarray, ray_length: np.ndarray,
+                  origin: np.ndarray, direction: np.ndarray, length: np.ndarray,
+                  radius: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Chunks of candidate (ray, beam) pairs, each pair once, for rays that share no eye:
+    every ray segment ray_origin + t ray_direction, 0 ≤ t ≤ ray_length (R,) (inf: up to
+    where it leaves the beams' bounds), that comes within `radius` of a beam segment
+    origin + v direction, 0 ≤ v ≤ length (B,), is listed with it (module docstring)."""
+    n_rays, n_beams = len(ray_origin), len(origin)
+    if n_rays == 0 or n_beams == 0:
+        return
+    ends = origin + direction * length[:, None]
+    lo = np.minimum(origin, ends).min(axis=0) - radius
+    hi = np.maximum(origin, ends).max(axis=0) + radius
+    ray_length = np.minimum(ray_length, _box_exit(ray_origin, ray_direction, lo, hi))
+    total = float(np.sum(np.maximum(ray_length, 0.0)) + np.sum(length))
+    piece = max(PIECE_RADII * radius, total / MAX_SEGMENT_PIECES)
+    beam_of, beam_centres = _pieces(origin, direction, length, piece)
+    ray_of, ray_centres = _pieces(ray_origin, ray_direction, ray_length, piece)
+    if len(beam_of) == 0 or len(ray_of) == 0:
+        return
+    beam_tree = cKDTree(beam_centres)
+    reach = piece + radius
+    # Chunks hold whole rays (pieces are in ray order), so no pair repeats across chunks.
+    cuts = np.searchsorted(ray_of, ray_of[::QUERY_PIECES])
+    for s, e in zip(cuts, [*cuts[1:], len(ray_of)], strict=True):
+        if e <= s:
+            continue
+        chunk = cKDTree(ray_centres[s:e])
+        near = chunk.sparse_distance_matrix(beam_tree, reach, output_type="ndarray")
+        if len(near) == 0:
+            continue
+        key = np.unique(ray_of[s + near["i"]] * n_beams + beam_of[near["j"]])
+        yield key // n_beams, key % n_beams
+
+
+def _pieces(origin: np.ndarray, direction: np.ndarray, length: np.ndarray,
+            piece: float) -> tuple[np.ndarray, np.ndarray]:
+    """Segments cut into equal pieces no longer than `piece`: each piece's segment index and
+    centre (segments of length ≤ 0 have none)."""
+    count = np.where(length > 0, np.ceil(np.maximum(length, 0.0) / piece), 0).astype(np.int64)
+    owner = np.repeat(np.arange(len(origin)), count)
+    first = np.cumsum(count) - count
+    j = np.arange(len(owner)) - first[owner]
+    step = length[owner] / count[owner]
+    centre = origin[owner] + direction[owner] * ((j + 0.5) * step)[:, None]
+    return owner, centre
+
+
+def _box_exit(origin: np.ndarray, direction: np.ndarray, lo: np.ndarray,
+              hi: np.ndarray) -> np.ndarray:
+    """Distance (N,) along each ray to where it leaves the box [lo, hi] (≤ 0 when it never
+    meets the box ahead of its origin)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - origin) / direction
+        t2 = (hi - origin) / direction
+    inside = (origin >= lo) & (origin <= hi)
+    far = np.where(np.isnan(t1), np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    near = np.where(np.isnan(t1), np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    t_out = far.min(axis=1)
+    return np.where(near.max(axis=1) <= t_out, t_out, 0.0)

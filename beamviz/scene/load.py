@@ -23,6 +23,7 @@ from beamviz.scene import model as m
 MESH_SUFFIXES = (".obj", ".ply")
 MAX_FILM_SIZE = 16384  # pixels per side
 MAX_BEAMS_PER_PASS = 10**9  # light paths per pass (memory is checked again before a render)
+MAX_CAMERA_DEPTH = 64  # specular events per camera path; each one is a full ray-cast pass
 
 
 class _Table:
@@ -209,6 +210,7 @@ def _render(t: _Table) -> m.RenderSettings:
         radius=t.number("radius", d.radius, low=0.0, low_open=True),
         alpha=t.number("alpha", d.alpha, low=0.0, high=1.0, low_open=True),
         max_bounces=t.integer("max_bounces", d.max_bounces, low=0),
+        camera_depth=t.integer("camera_depth", d.camera_depth, low=0, high=MAX_CAMERA_DEPTH),
         seed=t.integer("seed", d.seed, low=0),
         kernel=t.string("kernel", d.kernel, choices=m.KERNELS),
         jitter=t.boolean("jitter", d.jitter),

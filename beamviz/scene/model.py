@@ -47,6 +47,9 @@ class RenderSettings:
     alpha : radius reduction parameter in (0, 1]; 1 freezes the radius (biased mode).
     max_bounces : scattering events (medium or surface) allowed on a light path; 0 keeps only
         the beams leaving the lights, i.e. exact single scattering.
+    camera_depth : mirror and dielectric events allowed on a camera path (reflections and
+        refractions the camera sees through); 0 stops camera rays at the first visible
+        surface. Independent of max_bounces, which counts light-path events.
     seed : base seed; pass i draws from the stream (seed, i).
     kernel : 1D blur kernel, "box" (1/(2r)) or "epanechnikov" (3(1-u²/r²)/(4r)).
     jitter : jitter the pixel sample inside each pixel every pass (anti-aliasing).
@@ -63,6 +66,7 @@ class RenderSettings:
     radius: float = 0.02
     alpha: float = 0.8
     max_bounces: int = 16
+    camera_depth: int = 8
     seed: int = 1
     kernel: str = "box"
     jitter: bool = True

@@ -19,19 +19,19 @@ from tests.scenes import FOG_BOX
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
 # Expected plan of every bundled scene: (beams, multiple scattering, surface light,
-# attenuation, heterogeneous, shadow maps, depth of field, surface photons).
+# attenuation, heterogeneous, shadow maps, depth of field, surface photons, camera paths).
 EXPECTED = {
-    "spotlight_fog": (True, True, True, True, False, True, False, True),
-    "smoke_shaft": (True, True, True, True, True, True, False, True),
-    "bumpy_sphere": (True, True, True, True, False, True, False, True),
-    "lighthouse": (True, True, True, True, False, True, False, True),
-    "underwater": (True, True, False, True, False, False, False, False),
-    "cars": (True, True, True, True, False, True, True, True),
-    "cars_smoke": (True, True, True, True, True, True, True, True),
-    "flashlights": (True, True, True, True, False, True, True, True),
-    "disco": (True, True, True, True, False, True, True, True),
-    "ocean": (True, True, False, True, False, False, False, False),
-    "caustic_box": (False, False, True, False, False, True, False, True),
+    "spotlight_fog": (True, True, True, True, False, True, False, True, False),
+    "smoke_shaft": (True, True, True, True, True, True, False, True, False),
+    "bumpy_sphere": (True, True, True, True, False, True, False, True, False),
+    "lighthouse": (True, True, True, True, False, True, False, True, True),
+    "underwater": (True, True, False, True, False, False, False, False, True),
+    "cars": (True, True, True, True, False, True, True, True, False),
+    "cars_smoke": (True, True, True, True, True, True, True, True, False),
+    "flashlights": (True, True, True, True, False, True, True, True, False),
+    "disco": (True, True, True, True, False, True, True, True, True),
+    "ocean": (True, True, False, True, False, False, False, False, True),
+    "caustic_box": (False, False, True, False, False, True, False, True, False),
 }
 
 
