@@ -36,6 +36,8 @@ from beamviz.shoot.rng import STREAM_CAMERA_PATHS, pass_rng
 from beamviz.shoot.surfaces import fresnel_dielectric, reflect
 from beamviz.tracing import Walk, walk
 
+MAX_NUDGE = 100.0  # a grazing segment starts at most this many ray epsilons along its line
+
 
 @dataclass(frozen=True)
 class Segments:
@@ -94,19 +96,33 @@ def trace_paths(prepared: PreparedScene, origins: np.ndarray, directions: np.nda
         point = origins[go] + d * end_t[:, None]
         new_dir, scale = _scatter(prepared, d, normal, surf, rng)
         w *= scale[:, None]
-        to_front = np.einsum("nc,nc->n", normal, new_dir) > 0
-        side = np.where(to_front[:, None], normal, -normal)
-        start = point + side * prepared.ray_epsilon
-        medium = prepared.medium_across(surf, to_front, start)
-        seg_walk = walk(prepared, start, new_dir, medium)
+        cos = np.einsum("nc,nc->n", normal, new_dir)
+        seg_walk = _walk_from_surface(prepared, point, new_dir, surf, cos)
         seg_depth = None
         if media.heterogeneous.any():
-            seg_depth = march_table(media, start, new_dir, seg_walk.end_t,
+            seg_depth = march_table(media, point, new_dir, seg_walk.end_t,
                                     step=march_step(media), offset=march_offset)
-        pixel, origins, directions, weight = pixel[go], start, new_dir, w
+        pixel, origins, directions, weight = pixel[go], point, new_dir, w
         current, depth = seg_walk, seg_depth
-        levels.append(Segments(pixel, start, new_dir, seg_walk, w, seg_depth))
+        levels.append(Segments(pixel, point, new_dir, seg_walk, w, seg_depth))
     return levels
+
+
+def _walk_from_surface(prepared: PreparedScene, point: np.ndarray, d: np.ndarray,
+                       surf: np.ndarray, cos: np.ndarray) -> Walk:
+    """The walk of rays leaving `surf` at `point` along `d` (cos = d·normal), measured from
+    the point itself: the ray is cast from a little way along its own line (ray_epsilon off
+    the surface, at most MAX_NUDGE ray epsilons along the line at grazing angles), so a
+    segment lies on the exact continuation of its ray, and the skipped piece is given back
+    to the first interval."""
+    eps = prepared.ray_epsilon
+    nudge = eps / np.maximum(np.abs(cos), 1.0 / MAX_NUDGE)
+    start = point + d * nudge[:, None]
+    medium = prepared.medium_across(surf, cos > 0, start)
+    w = walk(prepared, start, d, medium)
+    boundary = w.boundary_t.copy()
+    boundary[:, 1:] += nudge[:, None]
+    return Walk(boundary, w.medium, w.end_t + nudge, w.end_triangle)
 
 
 def _scatter(prepared: PreparedScene, d: np.ndarray, normal: np.ndarray, surf: np.ndarray,

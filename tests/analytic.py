@@ -8,6 +8,8 @@ Gauss–Legendre quadrature split at the ray's closest approach to the light.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 
@@ -37,7 +39,7 @@ def ray_box_exit(eye: np.ndarray, dirs: np.ndarray, lo, hi) -> np.ndarray:
 def single_scattering_point_light(eye, dirs, t_end, light_pos, intensity, sigma_s, sigma_t,
                                   g, nodes: int = 600) -> np.ndarray:
     """Medium radiance (N, 3) of single scattering from an isotropic point light."""
-    x, w = np.polynomial.legendre.leggauss(nodes)
+    x, w = _gauss_legendre(nodes)
     out = np.zeros((len(dirs), 3))
     for k, (d, s) in enumerate(zip(dirs, t_end, strict=True)):
         t_close = np.clip(np.dot(np.asarray(light_pos) - eye, d), 0.0, s)
@@ -56,6 +58,12 @@ def single_scattering_point_light(eye, dirs, t_end, light_pos, intensity, sigma_
             total += 0.5 * (b - a) * (w @ integrand)
         out[k] = total
     return out
+
+
+@cache
+def _gauss_legendre(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights on [-1, 1] (costly to make for hundreds of nodes, so kept)."""
+    return np.polynomial.legendre.leggauss(nodes)
 
 
 def single_scattering_scene(g: float):
