@@ -10,7 +10,9 @@ are packed eye-relative into a reused instance buffer and the splat
 pass draws them, occluded by the surface distance, into an RGBA32F target; the targets are
 read back and added to the float64 running sum. Surface photons, where the plan stores
 them, are splatted onto the visible diffuse surfaces into the same target
-(gpu/passes/surface_photons). Scenes whose surface lighting the GPU cannot
+(gpu/passes/surface_photons). What the camera sees through mirrors and dielectrics
+is traced on the CPU (beamviz/camera_paths.py) and added to the pass image; the segments up
+to the first surface stay rasterized. Scenes whose surface lighting the GPU cannot
 do (media bounded by meshes) keep the CPU's camera walk and surface shading (the course's
 hybrid "CPU camera tracing" stage). `adopt` takes a new view of the same world, keeping
 every GL resource (the viewer's camera moves).
@@ -31,6 +33,7 @@ import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera import PinholeCamera
+from beamviz.camera_paths import check_estimator, specular_image
 from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
@@ -44,10 +47,12 @@ from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
+from beamviz.plan import plan_for
 from beamviz.progressive import parallel_radius
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import (
+    STREAM_ESTIMATOR,
     STREAM_LIGHT_MAPS,
     STREAM_SHADOW_MAP,
     STREAM_SHADOW_RAYS,
@@ -81,10 +86,12 @@ class GpuBackend:
         False walks the camera rays on the CPU even where the GPU could find their media
         (to compare the two)."""
         chosen = registry.check_supported(estimator, prepared.media, "gpu")  # before any GL
+        check_estimator(estimator, prepared)
         self.estimator = estimator
         self.blur_dimension = chosen.dimension
         self.needs_points = chosen.needs_points
         self.prepared = prepared
+        self.camera_paths = plan_for(prepared).camera_paths.on
         self.owns_context = ctx is None
         self.ctx = create_headless() if ctx is None else ctx
         cam = prepared.camera
@@ -178,10 +185,36 @@ class GpuBackend:
         else:
             surface = frame.surface.reshape(cam.height, cam.width, 3)
         t4 = clock()
+        image = medium + surface
+        if self.camera_paths:
+            image += self._camera_paths(frame, cam, jitter, beams, radius, pass_index,
+                                        surface_photons, surface_radius)
+        t5 = clock()
         for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
-                               ("readback", t4 - t3)):
+                               ("readback", t4 - t3), ("camera paths", t5 - t4)):
             self.stage_seconds[stage] += seconds
-        return medium + surface
+        return image
+
+    def _camera_paths(self, frame, cam: PinholeCamera, jitter: tuple[float, float],
+                      beams: BeamBatch, radius: float, pass_index: int,
+                      surface_photons: SurfacePhotonBatch | None,
+                      surface_radius: float) -> np.ndarray:
+        """What the pixels see through mirrors and dielectrics (H, W, 3), traced on the CPU
+        from the CPU's walk of the pixel rays (beamviz/camera_paths.py): the course's hybrid
+        camera tracing, next to the rasterized primary segments."""
+        p = self.prepared
+        grids = p.media.heterogeneous.any()
+        if frame is None or grids:  # the paths need the primary rays' walk (and grid depth)
+            march = float(pass_rng(p.settings.seed, pass_index, STREAM_ESTIMATOR).random())
+            frame = trace_camera(p, jitter, shade_surfaces=False, camera=cam,
+                                 march_offset=march, march_grids=grids)
+        shadow_offset = float(pass_rng(p.settings.seed, pass_index, STREAM_SHADOW_RAYS).random())
+        light = specular_image(
+            p, cam.position, frame.directions, frame.walk, frame.grid_depth, pass_index, beams,
+            radius, parallel_radius=parallel_radius(radius, p.settings.radius),
+            surface_photons=surface_photons, surface_radius=surface_radius,
+            shadow_offset=shadow_offset)
+        return light.reshape(cam.height, cam.width, 3)
 
     def _splat_surface_photons(self, photons: SurfacePhotonBatch, radius: float,
                                camera: PinholeCamera, jitter: tuple[float, float]) -> None:
@@ -234,6 +267,7 @@ class GpuBackend:
                 or not self.surface_pass.adopt(prepared)):
             return False
         self.prepared = prepared
+        self.camera_paths = plan_for(prepared).camera_paths.on
         if self.camera_media is not None:
             self.camera_media.prepared = prepared
         extent = max(prepared.extent, 1e-6)
