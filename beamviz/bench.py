@@ -11,6 +11,9 @@ the same run (machines are noisy; ratios travel better than seconds).
   the fragments the pass shades (its own quads, constant fragment) and those that
   contribute (not discarded by the kernel, range or occlusion tests).
 - Pipeline: stage times of a progressive GPU render and the pass wall ÷ slowest stage.
+- Camera paths (`--camera-paths`): ms per pass of the specular camera paths (CPU traced,
+  the same code in both backends) against the CPU reference's primary rays, with the number
+  of segments they evaluate.
 - Memory: each report ends with the process's peak resident set size (`peak_rss_mb`).
 """
 
@@ -293,4 +296,40 @@ def run_dsm_bench(scene: Scene, *, size: int, resolutions: list[int],
         lines.append(f"| {resolution}² | " + " | ".join(f"{e:.2%}" for e in errors)
                      + f" | {ms:.0f} |")
     lines += ["", _peak_line(scene, size)]
+    return "\n".join(lines)
+
+
+CAMERA_PATH_PASSES = 3  # passes timed per scene (after one warm-up pass)
+
+
+def run_camera_paths_bench(scenes: list[Scene], *, width: int, paths: int) -> str:
+    """Per scene at `width` px wide (its own aspect): ms per pass of the CPU backend's
+    primary rays (every pixel's Beam×Beam 1D and surfaces) and of its camera paths stage,
+    and the camera segments per pass (beamviz/camera_paths.py)."""
+    from beamviz.camera_paths import trace_paths
+    from beamviz.shoot.rng import STREAM_CAMERA_PATHS, pass_rng
+
+    lines = [f"{paths} light paths per pass, {width} px wide, CPU backend, "
+             f"mean of {CAMERA_PATH_PASSES} passes after a warm-up pass.", "",
+             "| scene | pixels | camera segments/pass | primary rays ms/pass | "
+             "camera paths ms/pass |", "|---|---|---|---|---|"]
+    for scene in scenes:
+        height = max(1, round(width * scene.film.height / scene.film.width))
+        scene = replace(scene, film=replace(scene.film, width=width, height=height),
+                        render=replace(scene.render, beams_per_pass=paths))
+        prepared = prepare(scene)
+        renderer = Renderer(prepared, CpuBackend(prepared))
+        renderer.run(1)
+        before = dict(renderer.backend.stage_seconds)
+        renderer.run(1 + CAMERA_PATH_PASSES)
+        ms = {k: (v - before[k]) / CAMERA_PATH_PASSES * 1e3
+              for k, v in renderer.backend.stage_seconds.items()}
+        frame = trace_camera(prepared, (0.0, 0.0), shade_surfaces=False)
+        levels = trace_paths(prepared, prepared.camera.position, frame.directions, frame.walk,
+                             frame.grid_depth,
+                             pass_rng(prepared.settings.seed, 1, STREAM_CAMERA_PATHS))
+        segments = sum(len(level.pixel) for level in levels)
+        lines.append(f"| `{scene.source}` | {width}×{height} | {segments} | "
+                     f"{ms['primary rays']:.0f} | {ms['camera paths']:.0f} |")
+    lines += ["", f"Peak RSS of the run: {peak_rss_mb():.0f} MB."]
     return "\n".join(lines)

@@ -156,6 +156,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--dsm", action="store_true",
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
+    bench.add_argument("--camera-paths", action="store_true",
+                       help="instead: ms per pass of the specular camera paths at 320 px "
+                            "wide, with the first --paths count (default scenes: disco and "
+                            "ocean)")
 
     compare = sub.add_parser("compare", help="render a scene with several estimators and "
                                               "compare time and error")
@@ -471,7 +475,7 @@ def _converge(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from beamviz.bench import run_bench, run_dsm_bench
+    from beamviz.bench import run_bench, run_camera_paths_bench, run_dsm_bench
     from beamviz.resources import data_folder
     from beamviz.scene.load import load_scene
 
@@ -486,6 +490,12 @@ def _bench(args: argparse.Namespace) -> int:
         path = args.scene or data_folder("scenes") / "smoke_shaft.toml"
         print(run_dsm_bench(load_scene(path), size=args.size, resolutions=[16, 32, 64, 128],
                             pass_counts=[1, 4, 16], paths=counts[0]))
+        return 0
+    if args.camera_paths:
+        paths = [args.scene] if args.scene else [data_folder("scenes") / f"{name}.toml"
+                                                 for name in ("disco", "ocean")]
+        print(run_camera_paths_bench([load_scene(p) for p in paths], width=320,
+                                     paths=counts[0]))
         return 0
     path = args.scene or data_folder("scenes") / "spotlight_fog.toml"
     print(run_bench(load_scene(path), size=args.size, path_counts=counts))

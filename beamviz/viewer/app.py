@@ -243,9 +243,10 @@ class ViewerApp:
         delta = {k: backend.stage_seconds[k] - before.get(k, 0.0) for k in backend.stage_seconds}
         gl = delta.get("upload", 0.0) + delta.get("raster", 0.0) + delta.get("readback", 0.0)
         camera = delta.get("camera", 0.0)
+        paths = delta.get("camera paths", 0.0)
         timing = PassTiming(shoot=result.shoot_seconds, camera=camera, gl=gl,
-                            accumulate=max(t1 - t0 - gl - camera, 0.0),
-                            prepare=result.prepare_seconds)
+                            accumulate=max(t1 - t0 - gl - camera - paths, 0.0),
+                            prepare=result.prepare_seconds, camera_paths=paths)
         c.pass_done(result.pass_index, photons=result.shot.paths, beams=len(result.shot.beams),
                     radius=renderer.last_radius, timing=timing, dropped_pixels=dropped,
                     dropped_beams=result.shot.beams.dropped_nonfinite)

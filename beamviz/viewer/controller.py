@@ -97,6 +97,7 @@ class PassTiming:
     gl: float  # OpenGL: upload + raster + readback (GpuBackend stages)
     accumulate: float  # firewall, running-average add, display texture upload
     prepare: float = 0.0  # scene prepare (worker), pass 1 only
+    camera_paths: float = 0.0  # CPU specular camera paths (GpuBackend stage "camera paths")
 
 
 @dataclass
@@ -140,7 +141,8 @@ class ViewerController:
         self.restarts = 0
         self.restart_reason = "start"
         self.progress = Progress(started=clock())
-        self.ema = {name: Ema() for name in ("shoot", "camera", "gl", "accumulate", "main",
+        self.ema = {name: Ema() for name in ("shoot", "camera", "camera_paths", "gl",
+                                             "accumulate", "main",
                                              "display", "interval")}
         self.prepare_seconds = 0.0
         self.frame_times: deque[float] = deque(maxlen=120)
@@ -295,9 +297,10 @@ class ViewerController:
         p.radius = radius
         p.dropped_pixels += dropped_pixels
         p.dropped_beams += dropped_beams
-        for name in ("shoot", "camera", "gl", "accumulate"):
+        for name in ("shoot", "camera", "camera_paths", "gl", "accumulate"):
             self.ema[name].add(getattr(timing, name))
-        self.ema["main"].add(timing.camera + timing.gl + timing.accumulate)
+        self.ema["main"].add(timing.camera + timing.camera_paths + timing.gl
+                             + timing.accumulate)
         if timing.prepare:
             self.prepare_seconds = timing.prepare
 
@@ -345,7 +348,8 @@ class ViewerController:
             f"total beams {p.beams_total}",
             f"elapsed {elapsed:.2f} s  radius {radius:.4g} m  alpha {self.alpha:.2f}",
             f"ms/pass: GL {self._ms('gl')}  CPU shoot {self._ms('shoot')}  "
-            f"CPU camera {self._ms('camera')}  accum {self._ms('accumulate')}",
+            f"CPU camera {self._ms('camera')}  camera paths {self._ms('camera_paths')}  "
+            f"accum {self._ms('accumulate')}",
             f"passes/s {self._rate('interval')}  (GPU side {self._rate('main')}, "
             f"shooter {self._rate('shoot')})  fps {self.fps():.1f}",
             f"exposure {self.exposure:+.2f} EV  gamma {self.gamma:.2f}",

@@ -159,7 +159,7 @@ def test_overlay_shows_the_issue_fields(controller, clock) -> None:
     assert "photons/pass 500  beams/pass 1300  total beams 5200" in lines[2]
     assert "elapsed 0.26 s" in lines[3]  # 4 passes of 50 ms, then 3 frames of 20 ms
     assert "radius 0.005 m" in lines[3] and "alpha 0.80" in lines[3]
-    assert "GL 20.0  CPU shoot 10.0  CPU camera 5.0" in lines[4]
+    assert "GL 20.0  CPU shoot 10.0  CPU camera 5.0  camera paths 0.0" in lines[4]
     # Pass rate (20/s from the 50 ms spacing), and what each side alone would allow.
     assert "passes/s 20.0  (GPU side 38.5, shooter 100.0)  fps 50.0" in lines[5]
     assert "exposure +0.50 EV  gamma 2.20" in lines[6]
