@@ -157,8 +157,12 @@ def path_radiance(prepared: PreparedScene, levels: list[Segments], n_pixels: int
     """Radiance (n_pixels, 3) the segments bring back to the eye: the medium estimate along
     each, and the light of the diffuse surface it ends on, times its weight."""
     out = np.zeros((n_pixels, 3))
+    if not levels:
+        return out
     media, s = prepared.media, prepared.settings
-    for seg in levels:
+    # Without grids the segments of every event are evaluated at once (one index per pass).
+    batches = [_joined(levels)] if all(seg.grid_depth is None for seg in levels) else levels
+    for seg in batches:
         light = bb1d.medium_radiance(seg.origins, seg.directions, seg.walk, beams, media,
                                      radius, s.kernel, seg.grid_depth,
                                      parallel_radius=parallel_radius)
@@ -176,6 +180,16 @@ def path_radiance(prepared: PreparedScene, levels: list[Segments], n_pixels: int
         light += surface * exp_neg(tau)
         np.add.at(out, seg.pixel, light * seg.weight)
     return out
+
+
+def _joined(levels: list[Segments]) -> Segments:
+    """The segments of several events as one set (no grid media)."""
+    def cat(get):
+        return np.concatenate([get(seg) for seg in levels])
+    w = Walk(cat(lambda x: x.walk.boundary_t), cat(lambda x: x.walk.medium),
+             cat(lambda x: x.walk.end_t), cat(lambda x: x.walk.end_triangle))
+    return Segments(cat(lambda x: x.pixel), cat(lambda x: x.origins),
+                    cat(lambda x: x.directions), w, cat(lambda x: x.weight), None)
 
 
 def check_estimator(estimator: str, prepared: PreparedScene) -> None:
