@@ -23,6 +23,7 @@ import resource
 import sys
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -329,7 +330,7 @@ def run_camera_paths_bench(scenes: list[Scene], *, width: int, paths: int) -> st
                              frame.grid_depth,
                              pass_rng(prepared.settings.seed, 1, STREAM_CAMERA_PATHS))
         segments = sum(len(level.pixel) for level in levels)
-        lines.append(f"| `{scene.source}` | {width}×{height} | {segments} | "
+        lines.append(f"| `{Path(scene.source).name}` | {width}×{height} | {segments} | "
                      f"{ms['primary rays']:.0f} | {ms['camera paths']:.0f} |")
     lines += ["", f"Peak RSS of the run: {peak_rss_mb():.0f} MB."]
     return "\n".join(lines)
