@@ -182,3 +182,48 @@ def test_point_estimators_refuse_camera_paths():
         CpuBackend(prepared, "bp2d")
     CpuBackend(prepare(replace(prepared.scene, render=replace(prepared.settings,
                                                               camera_depth=0))), "bp2d")
+
+
+def _segment_distance(o, d, s, b0, bd, bl):
+    """Min distance (P,) between segments o + t d (0 ≤ t ≤ s) and b0 + v bd (0 ≤ v ≤ bl):
+    the distance from a point moving along the first to the second (a convex set) is convex
+    in t, so a ternary search finds its minimum."""
+    def dist(t):
+        p = o + d * t[:, None] - b0
+        v = np.clip(np.einsum("pc,pc->p", p, bd), 0.0, bl)
+        return np.linalg.norm(p - bd * v[:, None], axis=1)
+    lo, hi = np.zeros(len(o)), s.copy()
+    for _ in range(80):
+        a, b = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        closer = dist(a) < dist(b)
+        hi, lo = np.where(closer, b, hi), np.where(closer, lo, a)
+    return dist(0.5 * (lo + hi))
+
+
+def test_segment_index_lists_every_close_pair():
+    """Random segments and beams (some long, some short, some crossing, infinite rays cut at
+    the beams' bounds): every pair closer than r is a candidate, listed once."""
+    from beamviz.estimators.spatial import segment_pairs
+
+    rng = np.random.default_rng(4)
+
+    def unit(n):
+        v = rng.normal(size=(n, 3))
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    n_rays, n_beams, r = 60, 300, 0.05
+    o, d = rng.uniform(-1, 1, (n_rays, 3)), unit(n_rays)
+    s = rng.uniform(0.0, 2.0, n_rays)
+    s[:5] = np.inf
+    b0, bd = rng.uniform(-1, 1, (n_beams, 3)), unit(n_beams)
+    bl = rng.uniform(0.01, 1.5, n_beams)
+    pairs = [np.stack(chunk, axis=1) for chunk in segment_pairs(o, d, s, b0, bd, bl, r)]
+    found = np.concatenate(pairs)
+    assert len(np.unique(found, axis=0)) == len(found)
+    ray, beam = np.meshgrid(np.arange(n_rays), np.arange(n_beams), indexing="ij")
+    ray, beam = ray.ravel(), beam.ravel()
+    dist = _segment_distance(o[ray], d[ray], np.minimum(s[ray], 10.0), b0[beam], bd[beam],
+                             bl[beam])
+    close = {(int(a), int(b)) for a, b in zip(ray[dist < r], beam[dist < r], strict=True)}
+    assert len(close) > 20
+    assert close <= {(int(a), int(b)) for a, b in found}
