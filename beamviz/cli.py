@@ -22,6 +22,7 @@ EXIT_INPUT = 2
 EXIT_NO_BACKEND = 3
 MAX_PIXELS = MAX_FILM_SIZE
 BENCH_SIZE = 512  # default bench film side, pixels
+CAMERA_PATHS_BENCH_WIDTH = 320  # pixels across of `bench --camera-paths` (its film's aspect kept)
 
 
 def _integer(text: str) -> int:
@@ -223,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--dsm", action="store_true",
                        help="instead: deep shadow map resolution × passes → error and ms "
                             "(default scene: the bundled smoke_shaft)")
+    bench.add_argument("--camera-paths", action="store_true",
+                       help="instead: ms per pass of the specular camera paths at 320 px "
+                            "wide, with the first --beams-per-pass count (default scenes: "
+                            "disco and ocean)")
     _add_quiet_flag(bench)
 
     compare = sub.add_parser("compare", help="render a scene with several estimators and "
@@ -571,7 +576,7 @@ def _converge(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from beamviz.bench import run_bench, run_dsm_bench
+    from beamviz.bench import run_bench, run_camera_paths_bench, run_dsm_bench
     from beamviz.resources import data_folder
     from beamviz.scene.load import load_scene
 
@@ -585,6 +590,13 @@ def _bench(args: argparse.Namespace) -> int:
                                 "be ≥ 1")
     size = getattr(args, "size", None)  # the old spelling: a square film
     width, height = (size, size) if size is not None else (args.width, args.height)
+    if args.camera_paths:
+        files = [args.scene] if args.scene else [data_folder("scenes") / f"{name}.toml"
+                                                 for name in ("disco", "ocean")]
+        scenes = [_apply_overrides(load_scene(f), argparse.Namespace(seed=args.seed))
+                  for f in files]
+        print(run_camera_paths_bench(scenes, width=CAMERA_PATHS_BENCH_WIDTH, paths=counts[0]))
+        return 0
     default = "smoke_shaft" if args.dsm else "spotlight_fog"
     scene = load_scene(args.scene or data_folder("scenes") / f"{default}.toml")
     scene = _apply_overrides(scene, argparse.Namespace(width=width, height=height,

@@ -19,6 +19,7 @@ from beamviz.scene import model as m
 
 MAX_FILM_SIZE = 16384  # pixels per side
 MAX_BEAMS_PER_PASS = 10**9  # light paths per pass (memory is checked again before a render)
+MAX_CAMERA_DEPTH = 64  # specular events per camera path; each one is a full ray-cast pass
 
 NUMBER, INTEGER, BOOLEAN, STRING = "number", "integer", "boolean", "string"
 VEC2, VEC3 = "vec2", "vec3"  # lists of numbers; a vec3 may be written as one number
@@ -123,6 +124,9 @@ RENDER = Table((
     Key("alpha", NUMBER, "radius reduction; 1 keeps the radius fixed", _RENDER.alpha, **_UNIT),
     Key("max_bounces", INTEGER, "scattering events a light path may have",
         _RENDER.max_bounces, low=0),
+    Key("camera_depth", INTEGER, "mirror and dielectric events a camera path may have (0: "
+        "camera rays stop at the first surface)", _RENDER.camera_depth, low=0,
+        high=MAX_CAMERA_DEPTH),
     Key("seed", INTEGER, "base seed; pass i draws from the stream (seed, i)", _RENDER.seed,
         low=0),
     Key("kernel", STRING, "1D blur kernel of the beams", _RENDER.kernel, choices=m.KERNELS),

@@ -82,7 +82,7 @@ HELP: tuple[tuple[str, str], ...] = (
 
 
 #: The per-pass timings: reset by every restart, so they describe one progression's passes.
-PASS_STAGES = ("shoot", "camera", "gl", "accumulate", "main")
+PASS_STAGES = ("shoot", "camera", "camera_paths", "gl", "accumulate", "main")
 
 
 def rate(value: float | None) -> str:
@@ -118,6 +118,7 @@ class PassTiming:
     gl: float  # OpenGL: upload + raster + readback (GpuBackend stages)
     accumulate: float  # firewall, running-average add, display texture upload
     prepare: float = 0.0  # scene prepare (worker), pass 1 only
+    camera_paths: float = 0.0  # CPU specular camera paths (GpuBackend stage "camera paths")
 
 
 @dataclass
@@ -361,7 +362,7 @@ class ViewerController:
         p = self.progress
         now = self.clock()
         self._before_reload = None  # the scene shown prepares: a reload of it is done
-        main = timing.camera + timing.gl + timing.accumulate
+        main = timing.camera + timing.camera_paths + timing.gl + timing.accumulate
         p.recent.append((now, main, timing.shoot))
         while len(p.recent) > 2 and p.recent[0][0] < now - RATE_WINDOW_S:
             p.recent.popleft()
@@ -372,7 +373,7 @@ class ViewerController:
         p.radius = radius
         p.dropped_pixels += dropped_pixels
         p.dropped_beams += dropped_beams
-        for name in ("shoot", "camera", "gl", "accumulate"):
+        for name in ("shoot", "camera", "camera_paths", "gl", "accumulate"):
             self.ema[name].add(getattr(timing, name))
         self.ema["main"].add(main)
         if timing.prepare:
@@ -437,7 +438,8 @@ class ViewerController:
             f"total beams {p.beams_total}",
             f"elapsed {elapsed:.2f} s  radius {radius:.4g} m  alpha {self.alpha:.2f}",
             f"ms/pass: GL {self._ms('gl')}  CPU shoot {self._ms('shoot')}  "
-            f"CPU camera {self._ms('camera')}  accum {self._ms('accumulate')}",
+            f"CPU camera {self._ms('camera')}  camera paths {self._ms('camera_paths')}  "
+            f"accum {self._ms('accumulate')}",
             f"passes/s{' (preview)' if self.preview else ''} {rate(rates['passes'])}  "
             f"(GPU side {rate(rates['gpu_side'])}, shooter {rate(rates['shooter'])})  "
             f"fps {self.fps():.1f}",

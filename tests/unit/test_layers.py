@@ -4,7 +4,7 @@ from layers below it (module-level and function-level imports alike, read with `
 The order, lowest first, is the one README's "How it is built" draws: shared leaves (errors,
 numerics, the ray engine, output helpers that need no scene), the scene, what is derived
 from a scene (plans, beam records, schedules, files), the light transport physics, the
-transmittance maps, the CPU estimators, the GPU half, the two backends, the renderer, the
+transmittance maps, the CPU estimators, the specular camera paths, the GPU half, the two backends, the renderer, the
 tools built on the renderer, and the command line on top.
 """
 
@@ -23,6 +23,7 @@ LAYERS = (
     ("beamviz.shoot",),
     ("beamviz.hetero",),
     ("beamviz.estimators",),
+    ("beamviz.camera_paths",),
     ("beamviz.gpu",),
     ("beamviz.render_cpu",),
     ("beamviz.render_gpu",),
@@ -43,7 +44,8 @@ def layer_of(module: str) -> int:
     best = None
     for index, names in enumerate(LAYERS):
         for name in names:
-            if (module == name or module.startswith(name + ".")) and (
+            inside = module == name or (name != "beamviz" and module.startswith(name + "."))
+            if inside and (
                     best is None or len(name) > len(best[1])):
                 best = (index, name)
     assert best is not None, f"{module} is in no layer: add it to LAYERS"
