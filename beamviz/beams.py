@@ -47,6 +47,8 @@ BEAM_DTYPE = np.dtype([
     ("medium", np.int32),          # medium id the beam lies in
     ("bounce", np.int32),          # scattering events before this segment (0 = from a light)
     ("path", np.int32),            # light path index within the pass (for diagnostics)
+    ("width", np.float64, 2),      # kernel radius at pass 1 at the start and at the end, m
+                                   # (linear between; photon differentials, theory.md §7)
 ])
 
 
@@ -63,11 +65,13 @@ class BeamBatch(_Records):
         return BeamBatch(np.zeros(0, BEAM_DTYPE))
 
     @staticmethod
-    def build(origin, direction, length, power, medium, bounce, path) -> BeamBatch:
-        """Assemble a batch from its columns and apply the firewall (`from_records`)."""
+    def build(origin, direction, length, power, medium, bounce, path, width=0.0) -> BeamBatch:
+        """Assemble a batch from its columns and apply the firewall (`from_records`). `width`
+        (B, 2) is only read with adaptive beam widths (render.beam_width)."""
         data = np.empty(len(length), BEAM_DTYPE)
         data["origin"], data["direction"], data["length"] = origin, direction, length
         data["power"], data["medium"], data["bounce"], data["path"] = power, medium, bounce, path
+        data["width"] = width
         return BeamBatch.from_records(data)
 
     @staticmethod

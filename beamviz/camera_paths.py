@@ -28,6 +28,7 @@ from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.plan import plan_for
+from beamviz.progressive import relative_widths
 from beamviz.raycast import MISS
 from beamviz.scene.prepare import DIELECTRIC, MIRROR, PreparedScene
 from beamviz.shoot.media import exp_neg
@@ -162,10 +163,12 @@ def path_radiance(prepared: PreparedScene, levels: list[Segments], n_pixels: int
     media, s = prepared.media, prepared.settings
     # Without grids the segments of every event are evaluated at once (one index per pass).
     batches = [_joined(levels)] if all(seg.grid_depth is None for seg in levels) else levels
+    widths = relative_widths(beams, s)
     for seg in batches:
         light = bb1d.medium_radiance(seg.origins, seg.directions, seg.walk, beams, media,
                                      radius, s.kernel, seg.grid_depth,
-                                     parallel_radius=parallel_radius)
+                                     parallel_radius=parallel_radius,
+                                     widths=widths)
         end = np.where(np.isfinite(seg.walk.end_t), seg.walk.end_t, 0.0)
         points = seg.origins + seg.directions * end[:, None]
         surface = direct_radiance(prepared, points, seg.walk.end_triangle, seg.directions,

@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--alpha", type=_setting("alpha"), help="radius reduction α in (0, 1]")
     render.add_argument("--max-bounces", type=_setting("max_bounces"))
     render.add_argument("--kernel", choices=m.KERNELS)
+    render.add_argument("--beam-width", choices=m.BEAM_WIDTHS,
+                        help="fixed: every beam the radius r_1 at pass 1; adaptive: each its "
+                             "own from its photon differential (bb1d only)")
     render.add_argument("--no-jitter", action="store_true",
                         help="no per-pass pixel jitter (no anti-aliasing; e.g. a reference "
                              "for compare --no-jitter)")
@@ -271,8 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     converge.add_argument("--time-budget", type=_positive_float, required=True,
                           metavar="SECONDS", help="seconds per setting")
     converge.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
-                          help="alpha, beams_per_pass, radius, kernel, estimator, dsm_resolution, "
-                               "dsm_slices, surface_radius, surface_alpha (repeatable)")
+                          help="alpha, beams_per_pass, radius, kernel, beam_width, estimator, "
+                               "dsm_resolution, dsm_slices, surface_radius, surface_alpha "
+                               "(repeatable)")
     _add_film_flags(converge)
     _add_sampling_flags(converge, passes_help="at most this many passes per setting")
     _add_backend_flag(converge)

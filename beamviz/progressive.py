@@ -11,7 +11,9 @@ import math
 
 import numpy as np
 
+from beamviz.beams import BeamBatch
 from beamviz.numerics import RADIUS_MIN
+from beamviz.scene.model import RenderSettings
 
 
 def radius_at(pass_index: int, r1: float, alpha: float, dimension: int = 1) -> float:
@@ -38,6 +40,16 @@ def parallel_radius(radius: float, r1: float) -> float:
     never below r_i.
     """
     return max(math.sqrt(radius * r1), radius)
+
+
+def relative_widths(beams: BeamBatch, settings: RenderSettings) -> np.ndarray | None:
+    """Each beam's widths (B, 2) at its start and end relative to r_1, with adaptive beam
+    widths (render.beam_width); None with fixed ones, where every beam has r_1. A beam's
+    kernel radius in pass i is r_i times these: the schedule scales every width by the same
+    factor r_i / r_1, so each shrinks by the rule above and the estimate stays consistent."""
+    if settings.beam_width != "adaptive":
+        return None
+    return beams["width"] / settings.radius
 
 
 class RunningAverage:

@@ -22,7 +22,7 @@ from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.estimators.surface_photons import photon_radiance
 from beamviz.hetero.depth_table import DepthTable, march_table
 from beamviz.plan import plan_for
-from beamviz.progressive import parallel_radius
+from beamviz.progressive import parallel_radius, relative_widths
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.media import exp_neg
@@ -108,7 +108,8 @@ class CpuBackend:
 
     def __init__(self, prepared: PreparedScene, estimator: str = "bb1d") -> None:
         self.prepared = prepared
-        self.estimator = registry.check_supported(estimator, prepared.media, "cpu")
+        self.estimator = registry.check_supported(estimator, prepared.media, "cpu",
+                                                  prepared.settings.beam_width)
         check_estimator(estimator, prepared)
         self.blur_dimension = self.estimator.dimension
         self.needs_points = self.estimator.needs_points
@@ -135,7 +136,8 @@ class CpuBackend:
             cam.position, frame.directions, frame.walk, beams,
             points if points is not None else PointBatch.concatenate([]), p.media, radius,
             p.settings.kernel, rng, frame.grid_depth,
-            parallel_radius=parallel_radius(radius, p.settings.radius))
+            parallel_radius=parallel_radius(radius, p.settings.radius),
+            widths=relative_widths(beams, p.settings))
         radiance = self.estimator.evaluate(inputs) + frame.surface
         t1 = time.perf_counter()
         if self.camera_paths:

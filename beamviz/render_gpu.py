@@ -47,7 +47,7 @@ from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
 from beamviz.plan import plan_for
-from beamviz.progressive import parallel_radius
+from beamviz.progressive import parallel_radius, relative_widths
 from beamviz.render_cpu import trace_camera
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
@@ -62,12 +62,13 @@ from beamviz.shoot.rng import (
 AHEAD_KEPT = 6  # packed batches kept for coming passes (two passes of three kinds)
 
 
-def _pack(batch, eye: np.ndarray, media) -> np.ndarray:
+def _pack(batch, eye: np.ndarray, prepared: PreparedScene) -> np.ndarray:
     """GPU instance records of a beam, volume-photon or surface-photon batch for `eye`."""
     if isinstance(batch, BeamBatch):
-        return pack_beams(batch, eye, media)
+        return pack_beams(batch, eye, prepared.media,
+                          relative_widths(batch, prepared.settings))
     if isinstance(batch, PointBatch):
-        return pack_points(batch, eye, media)
+        return pack_points(batch, eye, prepared.media)
     return pack_surface_photons(batch, eye)
 
 
@@ -85,7 +86,8 @@ class GpuBackend:
         so a camera move compiles nothing); default a library of its own. `gpu_camera`
         False walks the camera rays on the CPU even where the GPU could find their media
         (to compare the two)."""
-        chosen = registry.check_supported(estimator, prepared.media, "gpu")  # before any GL
+        chosen = registry.check_supported(estimator, prepared.media, "gpu",  # before any GL
+                                          prepared.settings.beam_width)
         check_estimator(estimator, prepared)
         self.estimator = estimator
         self.blur_dimension = chosen.dimension
@@ -234,7 +236,7 @@ class GpuBackend:
         for batch in batches:
             if batch is not None and len(batch):
                 key = (id(batch), tuple(camera.position))
-                records = _pack(batch, camera.position, self.prepared.media)
+                records = _pack(batch, camera.position, self.prepared)
                 with self._ahead_lock:  # the render thread takes records meanwhile
                     self._ahead[key] = (batch, records)
                     while len(self._ahead) > AHEAD_KEPT:  # made for passes that never ran
@@ -246,7 +248,7 @@ class GpuBackend:
             made = self._ahead.pop((id(batch), tuple(camera.position)), None)
         if made is not None and made[0] is batch:
             return made[1]
-        return _pack(batch, camera.position, self.prepared.media)
+        return _pack(batch, camera.position, self.prepared)
 
     def build_shadow_map(self, pass_index: int, radius: float,
                          camera: PinholeCamera) -> ShadowMapPass:

@@ -44,8 +44,8 @@ MAX_PASSES = 1_000_000  # the time budget stops a run long before this
 
 # Settings `vary` may change (max_bounces and the film would change the reference, so they
 # cannot vary); their kinds and ranges are the scene format's (`scene.schema.RENDER`).
-VARY_RENDER_KEYS = ("alpha", "beams_per_pass", "radius", "kernel", "dsm_resolution",
-                    "dsm_slices", "surface_radius", "surface_alpha")
+VARY_RENDER_KEYS = ("alpha", "beams_per_pass", "radius", "kernel", "beam_width",
+                    "dsm_resolution", "dsm_slices", "surface_radius", "surface_alpha")
 VARY_KEYS = (*VARY_RENDER_KEYS, "estimator")
 
 

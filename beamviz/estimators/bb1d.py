@@ -26,6 +26,12 @@ whose terms are accurate however small sin²θ is. The optical depth is linear a
 inside one medium, so ∫ Tr is exact from its two ends; in a grid medium the density varies
 along the beam, and the chord is integrated by 4-point Gauss–Legendre (numerics.CHORD_*).
 The GPU (shaders/passes/beams.glsl) evaluates the same formulas.
+
+Adaptive beam widths (theory.md §7, shoot/differentials.py) give each beam relative widths
+(w_0, w_1) at its start and end: the pair's kernel radius is r (w_0 + (w_1 - w_0) v_b/ℓ_b),
+linear along the beam as SmallUPBP's per-beam radii, so the kernel is normalised with the
+radius at the blur point; a near-parallel pair's disc is r₂ (w_0 + w_1)/2, the beam's mean.
+Pairs are culled first against the beam's larger end, which bounds the radius on it.
 """
 
 from __future__ import annotations
@@ -65,7 +71,8 @@ def _camera_optical_depth(walk: Walk, ray: np.ndarray, sigma_t: np.ndarray,
 def medium_radiance(origins: np.ndarray, directions: np.ndarray, walk: Walk,
                     beams: BeamBatch, media: MediaTable, radius: float, kernel: str = "box",
                     grid_depth: DepthTable | None = None, *,
-                    parallel_radius: float | None = None) -> np.ndarray:
+                    parallel_radius: float | None = None,
+                    widths: np.ndarray | None = None) -> np.ndarray:
     """Medium radiance (R, 3) along R camera rays against the beams that come near them.
 
     Parameters
@@ -78,13 +85,16 @@ def medium_radiance(origins: np.ndarray, directions: np.ndarray, walk: Walk,
     radius : global beam radius of this pass, m.
     parallel_radius : disc radius of the near-parallel pairs' 2D form, m (default `radius`;
         the renderer passes `progressive.parallel_radius`).
+    widths : (B, 2) float64, optional: each beam's width at its start and its end relative
+        to the fixed radius (adaptive beam widths; the module docstring); None: all 1.
     grid_depth : the rays' ray-marched optical depth through grid media (required when any
         medium is a grid). Beams in grid media are short (delta tracking), so their Tr_b/pdf
         is 1, and σs is taken at the blur point from the density.
 
     Candidate (ray, beam) pairs come from the spatial index (`spatial.RayBins` for rays from
     one eye, `spatial.segment_pairs` otherwise); only pairs whose lines pass within
-    max(radius, parallel_radius) of each other can contribute, and the index lists them all.
+    max(radius, parallel_radius) of each other (times the beams' largest relative width) can
+    contribute, and the index lists them all.
     """
     n_rays = len(directions)
     out = np.zeros((n_rays, 3))
@@ -95,7 +105,7 @@ def medium_radiance(origins: np.ndarray, directions: np.ndarray, walk: Walk,
     shared = origins.ndim == 1
     medium = beams["medium"]
     flux = beams["power"] * media.sigma_s[medium]  # Φ_b σs (× density at the blur point)
-    reach = max(radius, r_par)
+    reach = max(radius, r_par) * (1.0 if widths is None else float(widths.max()))
     if shared:
         candidates = RayBins(origins, directions).segment_pairs(
             beams["origin"], beams["direction"], beams["length"], reach)
@@ -106,15 +116,17 @@ def medium_radiance(origins: np.ndarray, directions: np.ndarray, walk: Walk,
     for ray, beam in candidates:
         eye = origins if shared else origins[ray]
         _pairs(out, eye, directions[ray], ray, beam, beams, flux, walk, media, radius, r_par,
-               kernel, grid_depth)
+               kernel, grid_depth, widths)
     return out
 
 
 def _pairs(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
            beam: np.ndarray, beams: BeamBatch, flux: np.ndarray, walk: Walk, media: MediaTable,
-           radius: float, r_par: float, kernel: str, grid_depth: DepthTable | None) -> None:
+           radius: float, r_par: float, kernel: str, grid_depth: DepthTable | None,
+           widths: np.ndarray | None) -> None:
     """Add the estimate of candidate pairs (ray, beam) (P,) to `out`; eye is (3,) or the
-    pairs' ray origins (P, 3), wc their ray directions (P, 3)."""
+    pairs' ray origins (P, 3), wc their ray directions (P, 3); widths (B, 2) or None as in
+    `medium_radiance`."""
     omega_b = beams["direction"][beam]
     w0 = beams["origin"][beam] - eye
     cos = np.einsum("pc,pc->p", wc, omega_b)
@@ -124,11 +136,13 @@ def _pairs(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
     near = sin2 < PARALLEL_EPS
     if near.any():
         k = np.flatnonzero(near)
+        disc = r_par if widths is None else r_par * widths[beam[k]].mean(axis=1)
         _near_parallel(out, eye if eye.ndim == 1 else eye[k], wc[k], ray[k], beam[k], cos[k],
                        sin2[k], beams, b_dot[k], w0[k] - b_dot[k, None] * omega_b[k], flux,
-                       walk, media, r_par, grid_depth)
-    # u < r  <=>  c² < r² sin²θ
-    keep = np.flatnonzero((c * c < radius * radius * sin2) & ~near)
+                       walk, media, disc, grid_depth)
+    # u < r  <=>  c² < r² sin²θ, with the beam's largest r (the radius is linear along it)
+    r_cull = radius if widths is None else radius * widths[beam].max(axis=1)
+    keep = np.flatnonzero((c * c < r_cull * r_cull * sin2) & ~near)
     if len(keep) == 0:
         return
     ray, beam, cos, sin2, c, b_dot, wc, w0, omega_b = (
@@ -145,10 +159,12 @@ def _pairs(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
         eye = eye[keep][ok]
     medium = beams["medium"][beam]
     sin = np.sqrt(sin2)
+    r_pair = radius if widths is None else radius * (
+        widths[beam, 0] + (widths[beam, 1] - widths[beam, 0]) * (v_b / beams["length"][beam]))
     # Phase argument: scattering from ω_b into -ω_c, so 1 - cos θ = 1 + ω_c·ω_b, written
     # as sin²θ/(1 - ω_c·ω_b) when the beam comes at the eye (no cancellation).
     one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)
-    weight = kernel_1d(np.abs(c) / sin, radius, kernel) * hg_eval(one_minus,
+    weight = kernel_1d(np.abs(c) / sin, r_pair, kernel) * hg_eval(one_minus,
                                                                   media.g[medium]) / sin
     tau = _optical_depth(walk, media, grid_depth, ray, t_b, v_b,
                          media.sigma_t_uniform[medium])  # zero σt for short grid beams
@@ -183,10 +199,12 @@ def _optical_depth(walk: Walk, media: MediaTable, grid_depth: DepthTable | None,
 def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.ndarray,
                    beam: np.ndarray, cos: np.ndarray, sin2: np.ndarray, beams: BeamBatch,
                    b_dot: np.ndarray, foot: np.ndarray, flux: np.ndarray, walk: Walk,
-                   media: MediaTable, radius: float, grid_depth: DepthTable | None) -> None:
+                   media: MediaTable, radius: float | np.ndarray,
+                   grid_depth: DepthTable | None) -> None:
     """Add the Beam×Beam 2D estimate (module docstring) of near-parallel pairs to `out`;
     flux is per beam (Φ_b σs), the rest per pair: eye (3,) or (P, 3) the ray origins, b_dot
-    = w0·ω_b and foot = P, the foot of the origin's perpendicular onto the beam line."""
+    = w0·ω_b and foot = P, the foot of the origin's perpendicular onto the beam line, and
+    `radius`, the disc radius, when an array."""
     p = foot
     pc = np.einsum("pc,pc->p", p, wc)
     offset = np.cross(p, wc)
@@ -205,6 +223,8 @@ def _near_parallel(out: np.ndarray, eye: np.ndarray, wc: np.ndarray, ray: np.nda
         x[keep] for x in (ray, beam, cos, sin2, pc, z0, z1, b_dot, p))
     if eye.ndim == 2:
         eye = eye[keep]
+    if np.ndim(radius):
+        radius = radius[keep]
     medium = beams["medium"][beam]
     sigma_t_beam = media.sigma_t_uniform[medium]
     one_minus = np.where(cos < 0, sin2 / (1.0 - cos), 1.0 + cos)

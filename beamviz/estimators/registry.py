@@ -25,7 +25,9 @@ class EstimateInputs:
     global radius (already reduced by the estimator's own rule); kernel : "box" or
     "epanechnikov"; rng : a generator private to this pass's camera side (ray marching
     offsets, distance samples); parallel_radius : the disc radius of Beam×Beam 1D's
-    near-parallel pairs (`progressive.parallel_radius`; None: `radius`).
+    near-parallel pairs (`progressive.parallel_radius`; None: `radius`); widths : the beams'
+    widths relative to the fixed radius with adaptive beam widths (bb1d only;
+    `progressive.relative_widths`), None for fixed widths.
     """
 
     eye: np.ndarray
@@ -39,6 +41,7 @@ class EstimateInputs:
     rng: np.random.Generator
     grid_depth: DepthTable | None = None  # ray-marched optical depth through grid media
     parallel_radius: float | None = None
+    widths: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,8 @@ class Estimator:
 
 def _bb1d(x: EstimateInputs) -> np.ndarray:
     return bb1d.medium_radiance(x.eye, x.directions, x.walk, x.beams, x.media, x.radius,
-                                x.kernel, x.grid_depth, parallel_radius=x.parallel_radius)
+                                x.kernel, x.grid_depth, parallel_radius=x.parallel_radius,
+                                widths=x.widths)
 
 
 def _require_homogeneous(name: str, media: MediaTable) -> None:
@@ -121,10 +125,14 @@ def get(name: str) -> Estimator:
         raise ValueError(f"unknown estimator {name!r}; known: {', '.join(ESTIMATORS)}") from None
 
 
-def check_supported(name: str, media: MediaTable, backend: str) -> Estimator:
+def check_supported(name: str, media: MediaTable, backend: str,
+                    beam_width: str = "fixed") -> Estimator:
     """The estimator `name`, or ValueError saying why `backend` ("cpu" or "gpu") cannot
-    render it for a scene with these media."""
+    render it for a scene with these media and beam widths (render.beam_width)."""
     estimator = get(name)
+    if beam_width != "fixed" and name != "bb1d":
+        raise ValueError(f"estimator {name!r} has fixed radii only; render.beam_width = "
+                         f"{beam_width!r} needs bb1d")
     if backend == "gpu" and name not in GPU_ESTIMATORS:
         raise ValueError(f"estimator {name!r} has no GPU implementation; the GPU backend "
                          f"draws {', '.join(GPU_ESTIMATORS)} (use the CPU backend)")

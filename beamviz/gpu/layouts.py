@@ -28,12 +28,13 @@ BEAM_INSTANCE_DTYPE = np.dtype([
     ("sigma_t", np.float32, 3),  # location 6: 1/m
     ("g", np.float32),           # location 7: HG asymmetry
     ("grid", np.float32),        # location 8: 1 for a short beam in the grid medium, else 0
+    ("width", np.float32, 2),    # location 9: width at the start and end relative to r_1
 ])
 
 # Attribute names, in location order, with their float counts (per instance).
 BEAM_INSTANCE_ATTRIBUTES = (("in_start", 3), ("in_dir", 3), ("in_length", 1), ("in_m", 3),
                             ("in_b", 1), ("in_flux", 3), ("in_sigma_t", 3), ("in_g", 1),
-                            ("in_grid", 1))
+                            ("in_grid", 1), ("in_width", 2))
 
 
 POINT_INSTANCE_DTYPE = np.dtype([
@@ -73,13 +74,17 @@ def point_vertex_content(program, buffer) -> tuple:
     return instance_vertex_content(program, buffer, POINT_INSTANCE_ATTRIBUTES)
 
 
-def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable) -> np.ndarray:
-    """Beam instances (B,) of BEAM_INSTANCE_DTYPE for a camera at `eye` (float64)."""
+def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable,
+               widths: np.ndarray | None = None) -> np.ndarray:
+    """Beam instances (B,) of BEAM_INSTANCE_DTYPE for a camera at `eye` (float64); `widths`
+    (B, 2) relative to r_1 with adaptive beam widths (`progressive.relative_widths`), else
+    every beam's are 1."""
     out = np.zeros(len(beams), BEAM_INSTANCE_DTYPE)
     # Values below float32's range (a 1e-300 m beam, the power left after σt·ℓ ~ 1e3)
     # flush to zero on the cast, which is what they contribute anyway.
     with np.errstate(under="ignore"):
         _pack(out, beams, eye, media)
+    out["width"] = 1.0 if widths is None else widths
     return out
 
 

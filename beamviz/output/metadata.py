@@ -11,6 +11,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from beamviz import __version__
+from beamviz.scene import model as m
 from beamviz.scene.prepare import PreparedScene
 
 
@@ -40,8 +41,10 @@ def image_metadata(prepared: PreparedScene, *, passes: int, backend: str, estima
         # The surface photons' pass-1 radius as used (the authored one, or the derived one).
         "surface_radius": prepared.surface_radius,
     }
+    # The adaptive widths' clamp as used (the authored bounds, or the derived ones).
+    meta["beam_width_min"], meta["beam_width_max"] = m.adaptive_width_range(settings)
     for field in fields(settings):
-        if field.name not in ("passes", "surface_radius"):
+        if field.name not in ("passes", "surface_radius", "beam_width_min", "beam_width_max"):
             value = getattr(settings, field.name)
             meta[field.name] = ("yes" if value else "no") if isinstance(value, bool) else value
     return meta

@@ -201,7 +201,13 @@ def _camera(t: _Table) -> m.Camera:
 
 
 def _render(t: _Table) -> m.RenderSettings:
-    return m.RenderSettings(**t.values())
+    settings = m.RenderSettings(**t.values())
+    low, high = m.adaptive_width_range(settings)
+    if low > high:
+        raise t.error("beam_width_min" if t.has("beam_width_min") else "beam_width_max",
+                      f"the adaptive width range [{low:g}, {high:g}] m is empty "
+                      "(beam_width_min must not exceed beam_width_max)")
+    return settings
 
 
 def _point_light(t: _Table) -> m.PointLight:

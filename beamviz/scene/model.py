@@ -13,6 +13,7 @@ Vec3 = tuple[float, float, float]
 RGB = tuple[float, float, float]
 
 KERNELS = ("box", "epanechnikov")
+BEAM_WIDTHS = ("fixed", "adaptive")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,11 @@ class RenderSettings:
     surface_radius : initial (pass 1) radius r_1 of the surface photons' 2D kernel in metres;
         None (the default) takes SURFACE_RADIUS_FRACTION of the scene's extent (prepare.py).
     surface_alpha : the surface photons' radius reduction in (0, 1]: r_{i+1}² = r_i² (i+α)/(i+1).
+    beam_width : "fixed" (every beam has the radius r_1 at pass 1) or "adaptive" (each beam
+        its own pass-1 width from its photon differential, theory.md §7; shoot/differentials.py).
+    beam_width_min, beam_width_max : the clamp [r_min, r_max] of the adaptive widths in
+        metres; None (the default) takes radius / ADAPTIVE_WIDTH_SPAN and
+        radius · ADAPTIVE_WIDTH_SPAN (`adaptive_width_range`).
     """
 
     passes: int = 64
@@ -74,10 +80,24 @@ class RenderSettings:
     dsm_slices: int = 64
     surface_radius: float | None = None
     surface_alpha: float = 0.75
+    beam_width: str = "fixed"
+    beam_width_min: float | None = None
+    beam_width_max: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Every setting by its [render] key (`scene.load.render_settings` reads it back)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+# Default clamp of the adaptive beam widths: within this factor of the fixed radius either way.
+ADAPTIVE_WIDTH_SPAN = 4.0
+
+
+def adaptive_width_range(settings: RenderSettings) -> tuple[float, float]:
+    """[r_min, r_max] of the adaptive beam widths at pass 1, m (`RenderSettings`)."""
+    low, high = settings.beam_width_min, settings.beam_width_max
+    return (settings.radius / ADAPTIVE_WIDTH_SPAN if low is None else low,
+            settings.radius * ADAPTIVE_WIDTH_SPAN if high is None else high)
 
 
 @dataclass(frozen=True)

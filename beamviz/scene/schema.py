@@ -140,6 +140,12 @@ RENDER = Table((
         "scene's extent)", None, **_POSITIVE),
     Key("surface_alpha", NUMBER, "surface photons' radius reduction", _RENDER.surface_alpha,
         **_UNIT),
+    Key("beam_width", STRING, "every beam the radius of pass 1, or each its own from its "
+        "photon differential", _RENDER.beam_width, choices=m.BEAM_WIDTHS),
+    Key("beam_width_min", NUMBER, "adaptive widths: the smallest at pass 1, m (default: "
+        "radius / 4)", None, **_POSITIVE),
+    Key("beam_width_max", NUMBER, "adaptive widths: the largest at pass 1, m (default: "
+        "4 × radius)", None, **_POSITIVE),
 ), "progressive photon beam settings")
 
 _POWER = Key("power", VEC3, "flux, W per RGB channel", low=0.0)

@@ -15,6 +15,13 @@ own exp and log). `cross_media` mirrors `PreparedScene.medium_across` (tested ag
 `emit` does the per-path arithmetic of the numpy emission it replaced, in the same order
 (the same starts, bit for bit, on the bundled scenes).
 
+With adaptive beam widths (render.beam_width), each path also carries its photon
+differentials (shoot/differentials.py): `medium_step` turns them into its beams' widths, and
+`surface_step` carries them to the surface and through it by Igehy's (1999) rules: transfer,
+mirror reflection and refraction at the (planar) triangle. A medium collision or a diffuse
+bounce ends them (`coherent` false): they belong to the new random numbers and lose meaning
+(theory.md §7), so the path's later beams take the fixed radius r_1.
+
 Everything a range writes is indexed by path (or by the range's own slice of an output),
 and the energy ledger is summed per fixed-size chunk, so the result never depends on how
 many threads ran the ranges.
@@ -127,6 +134,56 @@ def _mean_relative_exp(st, d, scale, lam):
 
 
 @_jit
+def _width(diff, i, d0, d1, d2, v, width_min, width_max):
+    """The clamped width at v of the footprint of path i's differentials about unit
+    direction (d0, d1, d2): √(|D · (a × b)| / π), a = dP_u + v dD_u, b = dP_v + v dD_v
+    (shoot/differentials.py)."""
+    a0, a1, a2 = (diff[i, 0] + v * diff[i, 6], diff[i, 1] + v * diff[i, 7],
+                  diff[i, 2] + v * diff[i, 8])
+    b0, b1, b2 = (diff[i, 3] + v * diff[i, 9], diff[i, 4] + v * diff[i, 10],
+                  diff[i, 5] + v * diff[i, 11])
+    area = abs(d0 * (a1 * b2 - a2 * b1) + d1 * (a2 * b0 - a0 * b2) + d2 * (a0 * b1 - a1 * b0))
+    return min(max(math.sqrt(area / math.pi), width_min), width_max)
+
+
+@_jit
+def _transfer(diff, i, t, d0, d1, d2, n0, n1, n2):
+    """Igehy's transfer of path i's position differentials over distance t along unit D to
+    the plane of normal N: dP' = dP + t dD + dt D, dt = -(dP + t dD)·N / (D·N)."""
+    dn = d0 * n0 + d1 * n1 + d2 * n2
+    for k in (0, 3):
+        for c in range(3):
+            diff[i, k + c] += t * diff[i, k + 6 + c]
+        dt = -(diff[i, k] * n0 + diff[i, k + 1] * n1 + diff[i, k + 2] * n2) / dn
+        diff[i, k] += dt * d0
+        diff[i, k + 1] += dt * d1
+        diff[i, k + 2] += dt * d2
+
+
+@_jit
+def _reflect_differentials(diff, i, n0, n1, n2):
+    """Igehy's reflection at a plane (∂N = 0): dR = dD - 2 (dD·N) N."""
+    for k in (6, 9):
+        dot = diff[i, k] * n0 + diff[i, k + 1] * n1 + diff[i, k + 2] * n2
+        diff[i, k] -= 2.0 * dot * n0
+        diff[i, k + 1] -= 2.0 * dot * n1
+        diff[i, k + 2] -= 2.0 * dot * n2
+
+
+@_jit
+def _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2):
+    """Igehy's refraction at a plane (∂N = 0) for T = ηD - μN with N = e facing the
+    arriving path (D·N = -cos_i, T·N = -cos_t): dT = η dD - dμ N,
+    dμ = (η - η² (D·N)/(T·N)) (dD·N)."""
+    scale = eta - eta * eta * cos_i / cos_t
+    for k in (6, 9):
+        dmu = scale * (diff[i, k] * e0 + diff[i, k + 1] * e1 + diff[i, k + 2] * e2)
+        diff[i, k] = eta * diff[i, k] - dmu * e0
+        diff[i, k + 1] = eta * diff[i, k + 1] - dmu * e1
+        diff[i, k + 2] = eta * diff[i, k + 2] - dmu * e2
+
+
+@_jit
 def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, light_power,
          prob, light_medium, origin, dirs, power, medium):
     """Light path i in [lo, hi) starts at light `which[i]` (`lights.sample_emission`, whose
@@ -189,13 +246,16 @@ def flight(lo, hi, pos, dirs, medium, t, u, sigma_t, grey, heterogeneous, bound_
 @_jit
 def medium_step(lo, hi, chunk, pos, dirs, power, medium, bounce, path, t, tri, u, end, d,
                 grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams, store_points,
+                adaptive, diff, coherent, width_fixed, width_min, width_max,
                 state, ledger, beam_origin, beam_dir, beam_length, beam_power, beam_medium,
-                beam_bounce, beam_path, point_pos, point_dir, point_power, point_medium,
-                point_bounce):
+                beam_bounce, beam_path, beam_width, point_pos, point_dir, point_power,
+                point_medium, point_bounce):
     """Store each path's beam (into the outputs from `lo` on) and move it through its
     medium: pass-through weight, or collision weight and a new HG direction (with a photon
     point when asked). Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the
-    absorbed and escaped power in `ledger[chunk]`.
+    absorbed and escaped power in `ledger[chunk]`. A beam's widths are `width_fixed`, or
+    with `adaptive` those of its path's differentials while they are `coherent` (a medium
+    collision ends them), clamped to [width_min, width_max].
 
     Returns (beams stored, points stored)."""
     nb = lo
@@ -218,6 +278,12 @@ def medium_step(lo, hi, chunk, pos, dirs, power, medium, bounce, path, t, tri, u
             beam_medium[nb] = m
             beam_bounce[nb] = bounce[i]
             beam_path[nb] = path[i]
+            if adaptive and coherent[i]:
+                d0, d1, d2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                beam_width[nb, 0] = _width(diff, i, d0, d1, d2, 0.0, width_min, width_max)
+                beam_width[nb, 1] = _width(diff, i, d0, d1, d2, length, width_min, width_max)
+            else:
+                beam_width[nb, 0] = beam_width[nb, 1] = width_fixed
             nb += 1
         st = sigma_t[m]
         if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
@@ -244,6 +310,8 @@ def medium_step(lo, hi, chunk, pos, dirs, power, medium, bounce, path, t, tri, u
                 np_ += 1
             cos = _hg_cos(g[m], u[i, 2])
             _around(dirs, i, dirs[i, 0], dirs[i, 1], dirs[i, 2], cos, TWO_PI * u[i, 3])
+            if adaptive:
+                coherent[i] = False
             state[i] = COLLIDED
             continue
         # Medium passage without collision: Tr / P(no collision) (1 in grey media).
@@ -307,8 +375,8 @@ def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
 @_jit
 def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
                  triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
-                 ior, eps, store_photons, crossed, to_front, ledger, ph_pos, ph_normal, ph_dir,
-                 ph_power, ph_surface, ph_bounce):
+                 ior, eps, store_photons, adaptive, diff, coherent, crossed, to_front, ledger,
+                 ph_pos, ph_normal, ph_dir, ph_power, ph_surface, ph_bounce):
     """Scatter or cross each path with state AT_SURFACE at its hit: `crossed` paths take the
     medium behind the surface (`to_front`: travelling towards the side the normal points
     to), found by the caller. Sets state COLLIDED for a scattering event (any non-NULL
@@ -320,7 +388,10 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
     toward the light, wo the new direction. The first factor, which turns the flux that
     crossed the geometric surface into the flux the shading frame receives, is also in the
     stored photon's power. A path that arrives below the shading hemisphere, or would leave
-    below the geometric surface, is absorbed (no light through the surface)."""
+    below the geometric surface, is absorbed (no light through the surface).
+
+    With `adaptive`, carries the `coherent` paths' differentials to the hit and through the
+    surface (a diffuse bounce ends them)."""
     nph = lo
     for i in range(lo, hi):
         crossed[i] = False
@@ -337,6 +408,9 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
         f0, f1, f2 = n0 * sign, n1 * sign, n2 * sign  # facing the side the photon came from
         kd = kind[surf]
         cross = False
+        keep_diff = adaptive and coherent[i]
+        if keep_diff:
+            _transfer(diff, i, ti, w0, w1, w2, n0, n1, n2)
         if kd == NULL:
             cross = True
         elif kd == DIFFUSE:
@@ -371,9 +445,13 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
                 else:
                     power[i, c] = old * albedo[surf, c] * (arrive * leave)
                     _book(ledger, chunk, L_SURFACE, c, old - power[i, c])
+            if adaptive:
+                coherent[i] = False
         elif kd == MIRROR:
             k2 = 2.0 * (w0 * f0 + w1 * f1 + w2 * f2)
             dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * f0, w1 - k2 * f1, w2 - k2 * f2
+            if keep_diff:
+                _reflect_differentials(diff, i, f0, f1, f2)
         elif kd == DIELECTRIC:  # reflect with probability F, else refract
             entering = cos_n < 0
             e0, e1, e2 = (n0, n1, n2) if entering else (-n0, -n1, -n2)
@@ -395,9 +473,16 @@ def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
                 x0, x1, x2 = eta * w0 + k2 * e0, eta * w1 + k2 * e1, eta * w2 + k2 * e2
                 norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
                 dirs[i, 0], dirs[i, 1], dirs[i, 2] = x0 / norm, x1 / norm, x2 / norm
+                if keep_diff:
+                    if cos_t > 0.0:
+                        _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2)
+                    else:  # at the critical angle the refracted spread is unbounded
+                        coherent[i] = False
             else:
                 k2 = 2.0 * (w0 * e0 + w1 * e1 + w2 * e2)
                 dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * e0, w1 - k2 * e1, w2 - k2 * e2
+                if keep_diff:
+                    _reflect_differentials(diff, i, e0, e1, e2)
         # Crossing puts the path on the far side of the surface.
         side = -eps if cross else eps
         pos[i, 0], pos[i, 1], pos[i, 2] = h0 + f0 * side, h1 + f1 * side, h2 + f2 * side
@@ -469,9 +554,11 @@ def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounc
 
 
 @_jit
-def compact(alive, pos, dirs, power, medium, bounce, path, initial_max):
+def compact(alive, pos, dirs, power, medium, bounce, path, initial_max, diff, coherent):
     """Move the rows of the paths that go on (`alive`) to the front, in order, in place;
-    returns how many there are (the wavefront's new length)."""
+    returns how many there are (the wavefront's new length). `diff` and `coherent` have no
+    rows without adaptive beam widths."""
+    carry_diff = len(coherent) > 0
     j = 0
     for i in range(len(alive)):
         if not alive[i]:
@@ -485,5 +572,8 @@ def compact(alive, pos, dirs, power, medium, bounce, path, initial_max):
             bounce[j] = bounce[i]
             path[j] = path[i]
             initial_max[j] = initial_max[i]
+            if carry_diff:
+                diff[j] = diff[i]
+                coherent[j] = coherent[i]
         j += 1
     return j

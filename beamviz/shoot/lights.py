@@ -18,12 +18,14 @@ RANGE = 16384  # paths per call of the kernel
 
 @dataclass(frozen=True)
 class Emission:
-    """N light path starts: origin (N, 3), direction (N, 3), power (N, 3) W, medium (N,)."""
+    """N light path starts: origin (N, 3), direction (N, 3), power (N, 3) W, medium (N,),
+    and light (N,), the index of the light each path left."""
 
     origin: np.ndarray
     direction: np.ndarray
     power: np.ndarray
     medium: np.ndarray
+    light: np.ndarray
 
 
 def light_probabilities(lights: LightTable) -> np.ndarray:
@@ -40,7 +42,7 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
-        return Emission(z, z, z, np.zeros(0, np.int64))
+        return Emission(z, z, z, np.zeros(0, np.int64), np.zeros(0, np.int64))
     which = rng.choice(lights.count, size=n, p=prob)
     u = rng.random((n, 3))
     origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
@@ -62,4 +64,4 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
             fill(r)
     else:
         run(fill, ranges)
-    return Emission(origin, direction, power, medium)
+    return Emission(origin, direction, power, medium, which)

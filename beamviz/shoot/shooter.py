@@ -31,9 +31,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from beamviz.beams import BEAM_DTYPE, BeamBatch, PointBatch, SurfacePhotonBatch
+from beamviz.scene.model import adaptive_width_range
 from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
-from beamviz.shoot.lights import sample_emission
+from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
+from beamviz.shoot.lights import light_probabilities, sample_emission
 from beamviz.shoot.rng import STREAM_SHOOT, pass_rng
 from beamviz.shoot.tracking import delta_track
 
@@ -88,10 +90,13 @@ class ShotPass:
 
 
 class _Paths:
-    """Structure of arrays for the live light paths of a wavefront."""
+    """Structure of arrays for the live light paths of a wavefront; `diff` (N, 12) and
+    `coherent` (N,) are their photon differentials (no rows without adaptive widths)."""
 
-    def __init__(self, origin, direction, power, medium) -> None:
+    def __init__(self, origin, direction, power, medium, diff) -> None:
         n = len(origin)
+        self.diff = diff
+        self.coherent = np.ones(len(diff), bool)
         self.pos = origin
         self.dir = direction
         self.power = power
@@ -106,8 +111,9 @@ class _Paths:
         """Keep the paths where `mask` is set, in order: compacted in place, so the arrays
         become views of their first rows."""
         n = kernels.compact(mask, self.pos, self.dir, self.power, self.medium, self.bounce,
-                            self.path, self.initial_max)
-        for name in ("pos", "dir", "power", "medium", "bounce", "path", "initial_max"):
+                            self.path, self.initial_max, self.diff, self.coherent)
+        rows = ("pos", "dir", "power", "medium", "bounce", "path", "initial_max")
+        for name in (*rows, "diff", "coherent") if len(self.coherent) else rows:
             setattr(self, name, getattr(self, name)[:n])
 
     def __len__(self) -> int:
@@ -216,7 +222,12 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
     ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
-    paths = _Paths(emission.origin, emission.direction, emission.power, emission.medium)
+    adaptive = settings.beam_width == "adaptive" and store_beams
+    diff = (emission_differentials(prepared.lights, light_probabilities(prepared.lights),
+                                   emission.light, emission.direction)
+            if adaptive else np.zeros((0, DIFFERENTIAL_COLUMNS)))
+    width_min, width_max = adaptive_width_range(settings)
+    paths = _Paths(emission.origin, emission.direction, emission.power, emission.medium, diff)
     mtab = prepared.media
     sigma_t = np.ascontiguousarray(mtab.sigma_t, float)
     sigma_s = np.ascontiguousarray(mtab.sigma_s, float)
@@ -317,11 +328,13 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             counts = kernels.medium_step(
                 lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
                 end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
-                store_points, state, ledger_rows, *beam_columns, *out.point)
+                store_points, adaptive, paths.diff, paths.coherent, settings.radius,
+                width_min, width_max, state, ledger_rows, *beam_columns, *out.point)
             n_photons = kernels.surface_step(
                 lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
                 triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
-                ior, eps, store_surface_photons, crossed, to_front, ledger_rows, *out.photon)
+                ior, eps, store_surface_photons, adaptive, paths.diff, paths.coherent, crossed,
+                to_front, ledger_rows, *out.photon)
             # Crossing a surface puts the path in the medium on its far side.
             kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
                                 front_medium, back_medium, box_of, has_box, box_min,
@@ -349,6 +362,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             found = prepared.medium_at(past)
             pos[cracked] = past
             med[cracked] = np.where(found == med[cracked], VACUUM, found)
+            if adaptive:  # moved past no surface: the widths fall back to r_1
+                paths.coherent[cracked] = False
         paths.keep(alive)
     else:
         ledger.truncated += paths.power.sum(axis=0)

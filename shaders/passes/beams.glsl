@@ -25,6 +25,12 @@
 //   in_flux    Phi * sigma_s [W/m]                in_sigma_t [1/m]     in_g  HG asymmetry
 //   in_grid    1 for a short beam in the grid medium (sigma_s scales with the density at the
 //              blur point; its Tr_b/pdf = 1, so in_sigma_t is 0), else 0
+//   in_width   the beam's width at its start and end relative to u_radius (adaptive beam
+//              widths, theory.md 7; 1 and 1 for fixed ones): the kernel radius at v is
+//              u_radius (w0 + (w1 - w0) v / length), as beamviz/estimators/bb1d.py. The
+//              billboard is built for the larger end, which bounds the radius on the segment,
+//              so its coverage stays conservative; near-parallel discs are u_parallel_radius
+//              times the mean width.
 // Defines: COVER, which draw this program is (COVER_BILLBOARD, the default, or
 // COVER_NEAR_PARALLEL; one program per draw, because llvmpipe runs both sides of every branch
 // for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
@@ -79,6 +85,7 @@ layout(location = 5) in vec3 in_flux;
 layout(location = 6) in vec3 in_sigma_t;
 layout(location = 7) in float in_g;
 layout(location = 8) in float in_grid;
+layout(location = 9) in vec2 in_width;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;
@@ -94,6 +101,7 @@ flat out vec3 v_flux;
 flat out vec3 v_sigma_t;
 flat out float v_g;
 flat out float v_grid;
+flat out vec2 v_width;
 
 void main() {
     v_dir = in_dir;
@@ -105,6 +113,9 @@ void main() {
     v_sigma_t = in_sigma_t;
     v_g = in_g;
     v_grid = in_grid;
+    v_width = in_width;
+    float radius = u_radius * max(in_width.x, in_width.y);  // the largest on the beam
+    float disc_radius = u_parallel_radius * 0.5 * (in_width.x + in_width.y);
 
     int corner = gl_VertexID & 3;
     float side = (corner & 1) == 0 ? -1.0 : 1.0;
@@ -115,11 +126,11 @@ void main() {
         // Near-parallel rays are those within theta_0 (sin^2 theta_0 = PARALLEL_EPS) of the
         // axis, i.e. the pixels around the beam's vanishing point in front of the eye: a
         // square of directions (points at infinity, w = 0 in) around it. Such a ray comes
-        // within u_parallel_radius of a beam point p only if D < |p| sin(theta_0) +
-        // u_parallel_radius; every other beam gets a zero-area quad.
+        // within disc_radius of a beam point p only if D < |p| sin(theta_0) + disc_radius;
+        // every other beam gets a zero-area quad.
         float farthest = max(length(in_start), length(in_start + in_length * in_dir));
         float sin0 = sqrt(PARALLEL_EPS);
-        bool candidate = dist_to_line < EYE_INSIDE_FACTOR * (farthest * sin0 + u_parallel_radius);
+        bool candidate = dist_to_line < EYE_INSIDE_FACTOR * (farthest * sin0 + disc_radius);
         vec3 axis = dot(in_dir, u_forward) >= 0.0 ? in_dir : -in_dir;
         vec3 e1, e2;
         orthonormal_basis(axis, e1, e2);
@@ -131,14 +142,14 @@ void main() {
         return;
     }
 #else
-    if (dist_to_line <= u_radius * EYE_INSIDE_FACTOR) {
+    if (dist_to_line <= radius * EYE_INSIDE_FACTOR) {
         gl_Position = vec4(side, lift, 0.0, 1.0);
         return;
     }
     vec3 foot = in_start - in_b * in_dir;  // closest point of the line to the eye
     vec3 lateral = in_m / dist_to_line;    // in the billboard plane, perpendicular to the axis
     float d2 = dist_to_line * dist_to_line;
-    float half_width = u_radius * dist_to_line / sqrt(d2 - u_radius * u_radius);
+    float half_width = radius * dist_to_line / sqrt(d2 - radius * radius);
     float grow = 1.0 + half_width * half_width / d2;
     float z0 = in_b;                       // beam ends measured along the axis from the foot
     float z1 = in_b + in_length;
@@ -175,6 +186,7 @@ flat in vec3 v_flux;
 flat in vec3 v_sigma_t;
 flat in float v_g;
 flat in float v_grid;
+flat in vec2 v_width;
 
 #ifdef GRID_MEDIA
 uniform sampler3D u_density;    // grid density, GL_LINEAR, voxel values at voxel centres
@@ -213,8 +225,9 @@ float density_at(vec3 p) {
 }
 
 // Beam x Beam 2D (theory.md 2.7) of a near-parallel pair: a box disc of radius R =
-// u_parallel_radius perpendicular to the camera ray, integrated along the beam over the chord
-// where the beam point is within R of the camera line, the beam's segment and 0 < t < s.
+// u_parallel_radius times the beam's mean width, perpendicular to the camera ray, integrated
+// along the beam over the chord where the beam point is within R of the camera line, the
+// beam's segment and 0 < t < s.
 // In the axial coordinate z = v + b from the foot P of the eye's perpendicular onto the beam
 // line (P = -(w_b x m), float64-made), d(z)^2 = sin^2 z^2 - 2 cos (P.w_c) z + |P x w_c|^2 and
 // t(z) = z cos + P.w_c, with no cancellation however small sin^2 is. Returns the radiance
@@ -226,7 +239,8 @@ vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 t
     // d(z)^2 < R^2  <=>  a z^2 + 2 b z + c < 0, roots c/q and q/a (q cancellation-free).
     float a = sin2;
     float b = -cos_cb * pc;
-    float c = dot(offset, offset) - sqr(u_parallel_radius);
+    float disc_radius = u_parallel_radius * 0.5 * (v_width.x + v_width.y);
+    float c = dot(offset, offset) - sqr(disc_radius);
     float disc = b * b - a * c;
     float beam_lo = v_start_axial;
     float beam_hi = v_start_axial + v_length;
@@ -276,7 +290,7 @@ vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 t
         vec3 tau1 = leg_optical_depth(texel, z1 * cos_cb + pc, z1 - v_start_axial);
         chord = exp_neg(min(tau0, tau1)) * expm1_neg_over(abs(tau1 - tau0) / span, span);
     }
-    return v_flux * chord / (PI * sqr(u_parallel_radius));
+    return v_flux * chord / (PI * sqr(disc_radius));
 }
 
 void main() {
@@ -308,7 +322,8 @@ void main() {
     }
     {
         float c = dot(w_c, v_m);
-        if (c * c >= u_radius * u_radius * sin2) {
+        float widest = u_radius * max(v_width.x, v_width.y);
+        if (c * c >= widest * widest * sin2) {
             discard;
         }
         float t_closest = -dot(v_m, n) / sin2;          // t_b of theory.md 2.9
@@ -317,12 +332,17 @@ void main() {
         if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
             discard;
         }
+        // The radius at the blur point (exactly u_radius for fixed widths, w0 = w1 = 1).
+        float radius = u_radius * (v_width.x + (v_width.y - v_width.x) * (v_closest / v_length));
+        if (c * c >= radius * radius * sin2) {
+            discard;
+        }
         float sin_theta = sqrt(sin2);
         float u = abs(c) / sin_theta;
 #ifdef KERNEL_EPANECHNIKOV
-        float kernel = 0.75 * (1.0 - sqr(u / u_radius)) / u_radius;
+        float kernel = 0.75 * (1.0 - sqr(u / radius)) / radius;
 #else
-        float kernel = 0.5 / u_radius;
+        float kernel = 0.5 / radius;
 #endif
         vec3 tau = leg_optical_depth(texel, t_closest, v_closest);
         radiance = kernel / sin_theta * v_flux * density_at(v_w0 + v_closest * v_dir)

@@ -16,10 +16,10 @@ def _columns(n: int, seed: int = 0):
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     return [rng.normal(size=(n, 3)), direction, rng.uniform(0.1, 2.0, n),
             rng.uniform(0.0, 1.0, (n, 3)), rng.integers(0, 4, n), rng.integers(0, 9, n),
-            np.arange(n)]
+            np.arange(n), rng.uniform(0.01, 0.05, (n, 2))]
 
 
-def _reference(origin, direction, length, power, medium, bounce, path):
+def _reference(origin, direction, length, power, medium, bounce, path, width):
     """The firewall's rules, written out row by row."""
     kept, nonfinite, empty = [], 0, 0
     for i in range(len(length)):

@@ -13,10 +13,11 @@ from tests.scenes import fog_box
 
 def _fill(columns, rows: np.ndarray, tag: int) -> None:
     """Write beams `tag + row` at the given rows of a step's columns."""
-    origin, direction, length, power, medium, bounce, path = columns
+    origin, direction, length, power, medium, bounce, path, width = columns
     for row in rows:
         origin[row] = direction[row] = power[row] = (tag + row, 0.0, 1.0)
         length[row] = 1.0
+        width[row] = (tag + row, 0.5)
         medium[row] = bounce[row] = 0
         path[row] = tag + row
 
