@@ -134,6 +134,7 @@ def test_relative_scene_path_is_reported_as_given(work: Path) -> None:
     ("--passes", "0", "argument --passes: must be ≥ 1, got 0"),
     ("--radius", "-1", "argument --radius"),
     ("--kernel", "gauss", "argument --kernel: invalid choice: 'gauss'"),
+    ("--beam-width", "wide", "argument --beam-width: invalid choice: 'wide'"),
     ("--passes", "many", "argument --passes"),
 ])
 def test_bad_flag_value(work: Path, flag: str, value: str, phrase: str) -> None:
@@ -217,6 +218,15 @@ def test_estimator_the_backend_cannot_run(work: Path, backend: str, estimator: s
     proc = run_cli("render", SPOTLIGHT_FOG, "-o", work / "out" / "img.exr", *TINY,
                    "--backend", backend, "--estimator", estimator, cwd=work)
     assert_clean_error(proc, phrase)
+    assert_nothing_written(work / "out")
+
+
+def test_adaptive_widths_need_bb1d(work: Path) -> None:
+    proc = run_cli("render", SPOTLIGHT_FOG, "-o", work / "out" / "img.exr", *TINY,
+                   "--backend", "cpu", "--estimator", "bb3d", "--beam-width", "adaptive",
+                   cwd=work)
+    assert_clean_error(proc, "estimator 'bb3d' has fixed radii only",
+                       "render.beam_width = 'adaptive' needs bb1d")
     assert_nothing_written(work / "out")
 
 

@@ -289,6 +289,12 @@ def test_unknown_type_lists_the_choices() -> None:
           "must be one of diffuse, mirror, dielectric, null")
     check(dict_error(base(**{"render.kernel": "gauss"})), "render.kernel",
           "must be one of box, epanechnikov")
+    check(dict_error(base(**{"render.beam_width": "wide"})), "render.beam_width",
+          "must be one of fixed, adaptive")
+    check(dict_error(base(**{"render.beam_width_min": 0.3, "render.beam_width_max": 0.1})),
+          "render.beam_width_min", "range [0.3, 0.1] m is empty")
+    check(dict_error(base(**{"render.beam_width_max": 1e-3})), "render.beam_width_max",
+          "must not exceed beam_width_max")
 
 
 # ---------------------------------------------------------------------------------------------
