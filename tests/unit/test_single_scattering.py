@@ -2,13 +2,12 @@
 
 The CPU reference (shooter + Beam×Beam 1D) must converge to the 1D quadrature of the
 single-scattering integral along each camera ray (tests/analytic.py), for isotropic and
-forward-scattering media, and its error must fall as passes accumulate, with fixed and with
-adaptive beam widths.
+forward-scattering media, and its error must fall as passes accumulate. (Adaptive beam
+widths: tests/gpu/test_adaptive_widths.py, on the GPU, which matches this reference pass by
+pass.)
 """
 
 from __future__ import annotations
-
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,14 +23,6 @@ from tests.scenes import fog_box
 def test_converges_to_quadrature(g):
     prepared = prepare(single_scattering_scene(g))
     check_single_scattering_convergence(Renderer(prepared, CpuBackend(prepared)), g)
-
-
-def test_adaptive_widths_converge_to_quadrature():
-    """Each beam's own width (a cone from the light), scaled by the schedule: the same
-    convergence to the quadrature as with the fixed radius."""
-    scene = single_scattering_scene(0.6)
-    prepared = prepare(replace(scene, render=replace(scene.render, beam_width="adaptive")))
-    check_single_scattering_convergence(Renderer(prepared, CpuBackend(prepared)), 0.6)
 
 
 def test_zero_albedo_medium_gives_no_medium_light():
