@@ -32,6 +32,7 @@ from beamviz.beams import BeamBatch
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.progress import progress_bar
+from beamviz.progressive import relative_widths
 from beamviz.render import Renderer
 from beamviz.render_cpu import CpuBackend, trace_camera
 from beamviz.render_gpu import GpuBackend
@@ -101,7 +102,8 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
         backend.camera_textures.upload(frame.walk, prepared.media.sigma_t)
         for paths in path_counts:
             beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
-            instances = pack_beams(beams, cam.position, prepared.media)
+            instances = pack_beams(beams, cam.position, prepared.media,
+                                   relative_widths(beams, prepared.settings))
             timings, counts = [], []
             for splat in (backend.beam_pass, plain, fill):
                 def draw(splat=splat, instances=instances):

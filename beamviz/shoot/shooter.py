@@ -18,6 +18,12 @@ crossed only NULL boundaries, uncollided: `bounce == 0`) is already in the direc
 not stored, and every other diffuse hit (after a medium collision, a diffuse bounce, a
 mirror or a dielectric: `bounce >= 1`) is stored. Light via mirrors and glass (caustics)
 thus comes from photons only, and nothing is counted twice.
+
+With adaptive beam widths (render.beam_width = "adaptive") every path also carries its
+photon differentials from emission on (shoot/differentials.py), and each beam records its
+widths at its two ends (`BEAM_DTYPE` "width"); with fixed ones every beam records r_1. The
+differentials draw no random numbers, so the beams are the same either way but for that
+field.
 """
 
 from __future__ import annotations

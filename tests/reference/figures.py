@@ -7,8 +7,9 @@ It renders (or takes from the reference cache) Mitsuba references, runs `run_con
 bundled spotlight_fog scene at 128×128 (a copy of the scene file with only [film] changed,
 so the reference stays affordable on a laptop), renders the same scene with Mitsuba for the
 same wall time as beamviz, measures the slope on the analytic scene, runs the grid-medium
-scene smoke_shaft at 64×64 with deep shadow maps of several resolutions, and prints every
-table.
+scene smoke_shaft at 64×64 with deep shadow maps of several resolutions, compares fixed and
+adaptive beam widths at equal time (spotlight_fog at 64×64 against Mitsuba, lighthouse and
+underwater at 160×90 against long bb1d renders), and prints every table.
 PNGs go to --out; CSVs, summaries and EXRs to --work. Not collected by pytest.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -27,6 +29,7 @@ from beamviz.accuracy.converge import blocked, run_converge
 from beamviz.accuracy.mitsuba_scene import convert, surface_pixels
 from beamviz.accuracy.reference import (
     cached_reference,
+    half_paths,
     load_reference,
     render_spec,
     save_reference,
@@ -173,13 +176,21 @@ def main(argv: list[str] | None = None) -> None:
                         help="samples per pixel of the smoke_shaft reference (64×64)")
     parser.add_argument("--repeats", type=int, default=3, help="runs (seeds) per setting")
     parser.add_argument("--skip", nargs="*", default=(),
-                        choices=("slope", "settings", "equal-time", "estimators", "smoke"))
+                        choices=("slope", "settings", "equal-time", "estimators", "smoke",
+                                 "widths"))
+    parser.add_argument("--widths-spp", type=int, default=16384,
+                        help="samples per pixel of the 64×64 spotlight_fog reference")
+    parser.add_argument("--widths-reference-seconds", type=float, default=120.0,
+                        help="seconds of each half of the long bb1d references")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
 
     if "slope" not in args.skip:
         slope_figure(args.out)
+
+    if "widths" not in args.skip:
+        widths_figure(args)
 
     scene = scene_copy(args.work, 128, 128)
     ref = cached_reference(prepare(load_scene(scene)), spp=args.reference_spp,
@@ -238,6 +249,64 @@ def smoke_figure(args: argparse.Namespace) -> None:
     print(text)
     (args.out / "smoke_shaft_dsm_resolution.png").write_bytes(
         (args.work / "dsm" / "converge_dsm_resolution.png").read_bytes())
+
+
+def long_bb1d_reference(scene_path: Path, out_path: Path, seconds: float) -> None:
+    """A reference for scenes Mitsuba cannot render: two independent GPU bb1d renders of
+    `seconds` each (seeds +100, +101) as the halves, their mean as the image. Fixed widths
+    of half the scene's radius, so its bias at the end is well below that of either run it
+    judges, and it favours neither width."""
+    from beamviz.output.exr import write_exr
+    from beamviz.render import Renderer
+    from beamviz.render_gpu import GpuBackend
+
+    halves, passes = [], []
+    for k in (100, 101):
+        scene = load_scene(scene_path)
+        settings = replace(scene.render, seed=scene.render.seed + k,
+                           radius=scene.render.radius / 2, beam_width="fixed")
+        prepared = prepare(replace(scene, render=settings))
+        renderer = Renderer(prepared, GpuBackend(prepared))
+        try:
+            renderer.run(1_000_000, time_budget=seconds)
+            halves.append(renderer.image.copy())
+            passes.append(renderer.average.passes)
+        finally:
+            renderer.close()
+    meta = {"scene": str(scene_path), "reference": "bb1d", "passes": sum(passes),
+            "spp": sum(passes), "seconds": f"{2 * seconds:.0f}"}
+    for path, image in zip(half_paths(out_path), halves, strict=True):
+        write_exr(path, image, meta)
+    write_exr(out_path, 0.5 * (halves[0] + halves[1]), meta)
+    print(f"{scene_path.name}: bb1d reference of 2 × {passes} passes")
+
+
+def widths_figure(args: argparse.Namespace) -> None:
+    """Fixed against adaptive beam widths at equal time (GPU): spotlight_fog at 64×64 against
+    Mitsuba (the whole image, the apex rows included, and the medium below them),
+    lighthouse and underwater at 160×90 against long bb1d renders (Mitsuba cannot render
+    their aperture lights and glass)."""
+    spot = scene_copy(args.work, 64, 64)
+    ref = cached_reference(prepare(load_scene(spot)), spp=args.widths_spp)
+    spot_ref = args.work / "spotlight_fog_64_reference.exr"
+    save_reference(ref, spot_ref)
+    runs = [("spotlight_fog", spot, spot_ref, medium_below_apex(spot, 4), BLOCK)]
+    # The copies' meshes resolve beside them, as the bundled scenes' do.
+    shutil.copytree(data_folder("scenes") / "meshes", args.work / "meshes", dirs_exist_ok=True)
+    for name in ("lighthouse", "underwater"):
+        path = scene_copy(args.work, 160, 90, name)
+        ref_path = args.work / f"{name}_160_reference.exr"
+        if not ref_path.is_file():
+            long_bb1d_reference(path, ref_path, args.widths_reference_seconds)
+        runs.append((name, path, ref_path, None, 2))
+    for name, path, ref_path, roi, block in runs:
+        text = run_converge(path, reference=ref_path, time_budget=args.budget,
+                            vary={"beam_width": ["fixed", "adaptive"]}, roi=roi,
+                            out_dir=args.work / f"widths_{name}", backend="gpu", block=block,
+                            repeats=args.repeats)
+        print(f"## {name}\n{text}")
+        (args.out / f"{name}_beam_width.png").write_bytes(
+            (args.work / f"widths_{name}" / "converge_beam_width.png").read_bytes())
 
 
 if __name__ == "__main__":

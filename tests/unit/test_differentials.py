@@ -184,3 +184,16 @@ def test_fixed_widths_are_none_and_adaptive_ones_relative_to_r1():
                                   beams["width"] / 0.05)
     fixed = replace(prepared.settings, beam_width="fixed")
     assert relative_widths(beams, fixed) is None
+
+
+def test_adaptive_widths_change_nothing_but_the_widths():
+    scene = fog_box(**{"render.max_bounces": 4,
+                       "shape": [{"type": "sphere", "center": [0.0, -1.0, 0.0], "radius": 0.6,
+                                  "material": {"type": "dielectric", "ior": 1.5}}]})
+    fixed = shoot_pass(prepare(scene), 3, 3000).beams
+    adaptive = shoot_pass(prepare(replace(scene, render=replace(
+        scene.render, beam_width="adaptive"))), 3, 3000).beams
+    np.testing.assert_array_equal(fixed["width"], 0.05)
+    for name in fixed.data.dtype.names:
+        if name != "width":
+            np.testing.assert_array_equal(fixed[name], adaptive[name], err_msg=name)
