@@ -291,6 +291,12 @@ def widths_figure(args: argparse.Namespace) -> None:
     spot_ref = args.work / "spotlight_fog_64_reference.exr"
     save_reference(ref, spot_ref)
     runs = [("spotlight_fog", spot, spot_ref, medium_below_apex(spot, 4), BLOCK)]
+    # That reference resolves only a few per cent at 64×64: also against a long bb1d render,
+    # with the region the apex rows.
+    spot_bb1d = args.work / "spotlight_fog_64_bb1d_reference.exr"
+    if not spot_bb1d.is_file():
+        long_bb1d_reference(spot, spot_bb1d, args.widths_reference_seconds)
+    runs.append(("spotlight_fog_bb1d", spot, spot_bb1d, "0,0,64,8", 2))
     # The copies' meshes resolve beside them, as the bundled scenes' do.
     shutil.copytree(data_folder("scenes") / "meshes", args.work / "meshes", dirs_exist_ok=True)
     for name in ("lighthouse", "underwater"):
