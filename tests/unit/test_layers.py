@@ -2,10 +2,10 @@
 from layers below it (module-level and function-level imports alike, read with `ast`).
 
 The order, lowest first, is the one README's "How it is built" draws: shared leaves (errors,
-numerics, the ray engine, output helpers that need no scene), the scene, what is derived
-from a scene (plans, beam records, schedules, files), the light transport physics, the
-transmittance maps, the CPU estimators, the specular camera paths, the GPU half, the two backends, the renderer, the
-tools built on the renderer, and the command line on top.
+numerics, the ray engine, the progress bar), the scene, what is derived from a scene
+(plans, beam records, schedules, files), the light transport physics, the transmittance
+maps, the CPU estimators, the specular camera paths, the GPU half, the two backends, the
+renderer, the tools built on the renderer, and the command line on top.
 """
 
 from __future__ import annotations
