@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from beamviz.beams import BeamBatch
+from beamviz.camera_trace import trace_camera
 from beamviz.gpu.layouts import pack_beams
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.progress import progress_bar
 from beamviz.progressive import relative_widths
 from beamviz.render import Renderer
-from beamviz.render_cpu import CpuBackend, trace_camera
+from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import render_settings
 from beamviz.scene.model import Scene

@@ -33,6 +33,7 @@ import numpy as np
 
 from beamviz.beams import BeamBatch, PointBatch, SurfacePhotonBatch
 from beamviz.camera_paths import check_estimator, specular_image
+from beamviz.camera_trace import trace_camera
 from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
@@ -48,7 +49,6 @@ from beamviz.hetero.dsm import ShadowMapPass, build_map
 from beamviz.hetero.light_maps import build_light_maps
 from beamviz.plan import plan_for
 from beamviz.progressive import parallel_radius, relative_widths
-from beamviz.render_cpu import trace_camera
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import PreparedScene
 from beamviz.shoot.rng import (

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from beamviz.camera_trace import trace_camera
 from beamviz.gpu.passes.camera_media import CameraMediaPass
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, to_gl_rows
 from beamviz.render import pass_camera
-from beamviz.render_cpu import trace_camera
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
 from tests.scenes import FOG_BOX, with_changes

@@ -8,10 +8,10 @@ import moderngl
 import numpy as np
 import pytest
 
+from beamviz.camera_trace import trace_camera
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures
-from beamviz.render_cpu import trace_camera
 from beamviz.scene.prepare import prepare
 from tests import smooth_sphere
 

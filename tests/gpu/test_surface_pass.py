@@ -37,6 +37,7 @@ import moderngl
 import numpy as np
 import pytest
 
+from beamviz.camera_trace import CameraFrame, trace_camera
 from beamviz.estimators.surface_direct import direct_radiance
 from beamviz.gpu.context import expect_gpu
 from beamviz.gpu.layouts import (
@@ -63,7 +64,6 @@ from beamviz.gpu.shadow_maps import (
 )
 from beamviz.gpu.targets import CameraTextures
 from beamviz.raycast import RayEngine
-from beamviz.render_cpu import CameraFrame, trace_camera
 from beamviz.resources import data_folder
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.load import load_scene, scene_from_dict

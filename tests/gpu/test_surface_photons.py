@@ -18,8 +18,9 @@ import pytest
 
 from beamviz.accuracy.metrics import rel_rmse
 from beamviz.beams import BeamBatch
+from beamviz.camera_trace import trace_camera
 from beamviz.render import Renderer
-from beamviz.render_cpu import CpuBackend, trace_camera
+from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare

@@ -8,8 +8,8 @@ import dataclasses
 import moderngl
 import numpy as np
 
+from beamviz.camera_trace import trace_camera
 from beamviz.gpu.targets import CameraTextures
-from beamviz.render_cpu import trace_camera
 from beamviz.resources import data_folder
 from beamviz.scene.load import load_scene
 from beamviz.scene.model import Film

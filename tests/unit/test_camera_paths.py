@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from beamviz.beams import BeamBatch
+from beamviz.camera_trace import trace_camera
 from beamviz.estimators import bb1d
 from beamviz.plan import plan_for
 from beamviz.render import Renderer, shoot_for_pass
-from beamviz.render_cpu import CpuBackend, trace_camera
+from beamviz.render_cpu import CpuBackend
 from beamviz.scene.load import SceneError
 from beamviz.scene.prepare import prepare
 from tests.analytic import ray_box_exit, single_scattering_point_light

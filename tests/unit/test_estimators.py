@@ -20,6 +20,7 @@ import pytest
 from scipy import integrate
 
 from beamviz.beams import BeamBatch, PointBatch
+from beamviz.camera_trace import trace_camera
 from beamviz.estimators import bb1d, beams2d, beams3d, points, registry
 from beamviz.estimators.common import (
     CameraLeg,
@@ -30,7 +31,6 @@ from beamviz.estimators.common import (
 )
 from beamviz.estimators.spatial import RayBins
 from beamviz.progressive import radius_at
-from beamviz.render_cpu import trace_camera
 from beamviz.resources import data_folder
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare

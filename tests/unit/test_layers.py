@@ -4,8 +4,9 @@ from layers below it (module-level and function-level imports alike, read with `
 The order, lowest first, is the one README's "How it is built" draws: shared leaves (errors,
 numerics, the ray engine, the progress bar), the scene, what is derived from a scene
 (plans, beam records, schedules, files), the light transport physics, the transmittance
-maps, the CPU estimators, the specular camera paths, the GPU half, the two backends, the
-renderer, the tools built on the renderer, and the command line on top.
+maps, the CPU estimators, the CPU camera trace and the specular camera paths, the GPU
+half, the two backends (siblings), the renderer, the tools built on the renderer, and the
+command line on top.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ LAYERS = (
     ("beamviz.shoot",),
     ("beamviz.hetero",),
     ("beamviz.estimators",),
-    ("beamviz.camera_paths",),
+    ("beamviz.camera_paths", "beamviz.camera_trace"),
     ("beamviz.gpu",),
-    ("beamviz.render_cpu",),
-    ("beamviz.render_gpu",),
+    ("beamviz.render_cpu", "beamviz.render_gpu"),
     ("beamviz.render",),
     ("beamviz.compare", "beamviz.bench", "beamviz.accuracy", "beamviz.cluster",
      "beamviz.viewer", "beamviz.render_job"),
@@ -72,6 +72,13 @@ def test_every_import_points_down_the_layers() -> None:
             if layer_of(imported) > layer_of(module):
                 upward.append(f"{module} imports {imported}")
     assert not upward, "\n".join(upward)
+
+
+def test_the_two_backends_are_siblings() -> None:
+    """Neither backend is built on the other: what both need (the CPU camera trace, the
+    specular camera paths) lies below them."""
+    for one, other in (("render_cpu", "render_gpu"), ("render_gpu", "render_cpu")):
+        assert f"beamviz.{other}" not in imports_of(PACKAGE / f"{one}.py"), one
 
 
 def test_the_check_sees_an_upward_import(tmp_path: Path) -> None:

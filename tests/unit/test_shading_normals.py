@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 from beamviz.accuracy.mitsuba_scene import convert
 from beamviz.accuracy.mitsuba_xml import write_xml
-from beamviz.render_cpu import trace_camera
+from beamviz.camera_trace import trace_camera
 from beamviz.scene import geometry
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.mitsuba_import import import_scene

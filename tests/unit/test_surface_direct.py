@@ -7,8 +7,9 @@ import copy
 
 import numpy as np
 
+from beamviz.camera_trace import trace_camera
 from beamviz.render import Renderer
-from beamviz.render_cpu import CpuBackend, trace_camera
+from beamviz.render_cpu import CpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from beamviz.beams import SurfacePhotonBatch
+from beamviz.camera_trace import trace_camera
 from beamviz.errors import SceneError
 from beamviz.estimators.common import kernel_2d
 from beamviz.estimators.surface_photons import photon_radiance
@@ -17,7 +18,7 @@ from beamviz.numerics import NORMAL_COS_MIN
 from beamviz.plan import plan_for
 from beamviz.progressive import radius_at
 from beamviz.render import Renderer
-from beamviz.render_cpu import CpuBackend, trace_camera
+from beamviz.render_cpu import CpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import SURFACE_RADIUS_FRACTION, prepare
 from beamviz.shoot.shooter import shoot_pass
