@@ -114,10 +114,16 @@ class PassRangeWorker:
 
 @dataclass
 class _RemoteBackend:
-    """What the summary and the image metadata read of a backend the workers hold."""
+    """What the summary and the image metadata read of a backend the workers hold: its name,
+    and its time as the merged counters book it (the workers' own stages stay with them)."""
 
     name: str
-    stage_seconds: dict[str, float] | None = None
+    counters: Counters
+    shadow_maps_built: int = 0
+
+    @property
+    def stage_seconds(self) -> dict[str, float]:
+        return {self.name: self.counters.values[f"Time/{self.name} s"]}
 
 
 def _missing_ranges(first: int, last: int, size: int,
@@ -158,7 +164,7 @@ class ClusterRender:
         self.average = RunningAverage((cam.height, cam.width, 3))
         self.counters = Counters()
         self.last_radius = prepared.settings.radius
-        self.backend = _RemoteBackend(backend)
+        self.backend = _RemoteBackend(backend, self.counters)
         self.range_passes = range_passes
         self._pending: list[RangeSum] = []  # finished ranges waiting for an earlier one
         self._started_ray = False

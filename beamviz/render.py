@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -34,6 +34,10 @@ class Backend(Protocol):
 
     blur_dimension: int
     needs_points: bool
+    # Seconds spent so far in each of the backend's stages, by name (summed over passes);
+    # the render summary, bench and the viewer read them.
+    stage_seconds: Mapping[str, float]
+    shadow_maps_built: int  # deep shadow maps built so far (0 where none are)
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -169,7 +173,7 @@ class Renderer:
         c.add("Shooter/beams", len(shot.beams))
         c.add("Shooter/volume photons", len(shot.points))
         c.add("Beams/drawn", len(shot.beams))
-        c.values["Deep shadow maps/built"] = getattr(self.backend, "shadow_maps_built", 0)
+        c.values["Deep shadow maps/built"] = self.backend.shadow_maps_built
         c.add("Surface photons/stored", len(shot.surface_photons))
         c.add("Shooter/non-finite beams dropped", shot.beams.dropped_nonfinite)
         for name, count in shot.counters.items():

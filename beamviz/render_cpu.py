@@ -40,6 +40,7 @@ class CpuBackend:
         self.needs_points = self.estimator.needs_points
         self.camera_paths = plan_for(prepared).camera_paths.on
         self.stage_seconds: dict[str, float] = defaultdict(float)
+        self.shadow_maps_built = 0  # its grid transmittance is ray-marched, never mapped
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,

@@ -105,8 +105,7 @@ def summary_lines(renderer, *, prepare_s: float, render_s: float, output: Path,
     done = renderer.average.passes
     c = renderer.counters.values
     stages = {"prepare": prepare_s, "shoot": c["Time/shoot s"]}
-    stages.update(getattr(renderer.backend, "stage_seconds", None)
-                  or {renderer.backend.name: c[f"Time/{renderer.backend.name} s"]})
+    stages.update(renderer.backend.stage_seconds)
     lines = [
         f"beamviz: {done} passes, {int(c['Shooter/beams'])} beams "
         f"({int(c['Shooter/light paths'])} light paths), {renderer.backend.name} backend, "

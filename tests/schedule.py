@@ -40,6 +40,14 @@ class RecordingBackend:
                                       surface_photons=surface_photons,
                                       surface_radius=surface_radius)
 
+    @property
+    def stage_seconds(self):
+        return self.inner.stage_seconds
+
+    @property
+    def shadow_maps_built(self) -> int:
+        return self.inner.shadow_maps_built
+
     def pack_ahead(self, batches, camera) -> None:
         self.inner.pack_ahead(batches, camera)
 
