@@ -31,10 +31,6 @@ BEAM_INSTANCE_DTYPE = np.dtype([
     ("width", np.float32, 2),    # location 9: width at the start and end relative to r_1
 ])
 
-# Attribute names, in location order, with their float counts (per instance).
-BEAM_INSTANCE_ATTRIBUTES = (("in_start", 3), ("in_dir", 3), ("in_length", 1), ("in_m", 3),
-                            ("in_b", 1), ("in_flux", 3), ("in_sigma_t", 3), ("in_g", 1),
-                            ("in_grid", 1), ("in_width", 2))
 
 
 POINT_INSTANCE_DTYPE = np.dtype([
@@ -44,18 +40,31 @@ POINT_INSTANCE_DTYPE = np.dtype([
     ("g", np.float32),            # location 3: HG asymmetry of the photon's medium
 ])
 
-POINT_INSTANCE_ATTRIBUTES = (("in_position", 3), ("in_dir", 3), ("in_flux", 3), ("in_g", 1))
 
 
-def instance_vertex_content(program, buffer, attributes) -> tuple:
+def instance_attributes(dtype: np.dtype) -> tuple[tuple[str, int], ...]:
+    """The vertex attributes of per-instance records of `dtype`: ("in_<field>", float
+    count) per float32 field, in location order (the dtype's field order)."""
+    return tuple((f"in_{name}", int(np.prod(dtype.fields[name][0].shape)))
+                 for name in dtype.names)
+
+
+def attribute_locations(dtype: np.dtype) -> dict[str, int]:
+    """The defines that place each attribute of `dtype` (IN_<FIELD>_LOCATION = its index),
+    so a shader declares `layout(location = IN_START_LOCATION) in vec3 in_start;` and never
+    a number of its own."""
+    return {f"IN_{name.upper()}_LOCATION": i for i, name in enumerate(dtype.names)}
+
+
+def instance_vertex_content(program, buffer, dtype: np.dtype) -> tuple:
     """The (buffer, format, *names) tuple of moderngl.vertex_array for per-instance records
-    whose attributes are `attributes` ((name, float count) in location order).
+    of `dtype`.
 
     Attributes a program variant does not use (the compiler drops them) are skipped as
     padding, so every variant reads the same buffer layout.
     """
     formats, names = [], []
-    for name, floats in attributes:
+    for name, floats in instance_attributes(dtype):
         if name in program:
             formats.append(f"{floats}f")
             names.append(name)
@@ -66,12 +75,17 @@ def instance_vertex_content(program, buffer, attributes) -> tuple:
 
 def beam_vertex_content(program, buffer) -> tuple:
     """`instance_vertex_content` of the beam instances (BEAM_INSTANCE_DTYPE)."""
-    return instance_vertex_content(program, buffer, BEAM_INSTANCE_ATTRIBUTES)
+    return instance_vertex_content(program, buffer, BEAM_INSTANCE_DTYPE)
 
 
 def point_vertex_content(program, buffer) -> tuple:
     """`instance_vertex_content` of the photon point instances (POINT_INSTANCE_DTYPE)."""
-    return instance_vertex_content(program, buffer, POINT_INSTANCE_ATTRIBUTES)
+    return instance_vertex_content(program, buffer, POINT_INSTANCE_DTYPE)
+
+
+def surface_photon_vertex_content(program, buffer) -> tuple:
+    """`instance_vertex_content` of the surface photon instances."""
+    return instance_vertex_content(program, buffer, SURFACE_PHOTON_INSTANCE_DTYPE)
 
 
 def pack_beams(beams: BeamBatch, eye: np.ndarray, media: MediaTable,

@@ -76,16 +76,16 @@
 
 #if defined VERTEX_SHADER
 
-layout(location = 0) in vec3 in_start;
-layout(location = 1) in vec3 in_dir;
-layout(location = 2) in float in_length;
-layout(location = 3) in vec3 in_m;
-layout(location = 4) in float in_b;
-layout(location = 5) in vec3 in_flux;
-layout(location = 6) in vec3 in_sigma_t;
-layout(location = 7) in float in_g;
-layout(location = 8) in float in_grid;
-layout(location = 9) in vec2 in_width;
+layout(location = IN_START_LOCATION) in vec3 in_start;
+layout(location = IN_DIR_LOCATION) in vec3 in_dir;
+layout(location = IN_LENGTH_LOCATION) in float in_length;
+layout(location = IN_M_LOCATION) in vec3 in_m;
+layout(location = IN_B_LOCATION) in float in_b;
+layout(location = IN_FLUX_LOCATION) in vec3 in_flux;
+layout(location = IN_SIGMA_T_LOCATION) in vec3 in_sigma_t;
+layout(location = IN_G_LOCATION) in float in_g;
+layout(location = IN_GRID_LOCATION) in float in_grid;
+layout(location = IN_WIDTH_LOCATION) in vec2 in_width;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;

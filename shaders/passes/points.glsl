@@ -44,10 +44,10 @@
 
 #if defined VERTEX_SHADER
 
-layout(location = 0) in vec3 in_position;
-layout(location = 1) in vec3 in_dir;
-layout(location = 2) in vec3 in_flux;
-layout(location = 3) in float in_g;
+layout(location = IN_POSITION_LOCATION) in vec3 in_position;
+layout(location = IN_DIR_LOCATION) in vec3 in_dir;
+layout(location = IN_FLUX_LOCATION) in vec3 in_flux;
+layout(location = IN_G_LOCATION) in float in_g;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;

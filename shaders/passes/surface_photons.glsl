@@ -28,9 +28,9 @@
 
 #if defined VERTEX_SHADER
 
-layout(location = 0) in vec3 in_position;
-layout(location = 1) in vec3 in_normal;
-layout(location = 2) in vec3 in_flux;
+layout(location = IN_POSITION_LOCATION) in vec3 in_position;
+layout(location = IN_NORMAL_LOCATION) in vec3 in_normal;
+layout(location = IN_FLUX_LOCATION) in vec3 in_flux;
 
 uniform mat4 u_camera_to_clip;  // projection x rotation, for eye-relative positions
 uniform float u_radius;

@@ -9,7 +9,7 @@ import numpy as np
 from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
-from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, beam_vertex_content
+from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, attribute_locations, beam_vertex_content
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.scene.camera import PinholeCamera
@@ -59,7 +59,7 @@ class BeamSplatPass(SplatPass):
         compiles the grid-medium variant (density and deep shadow map reads)."""
         self.ctx = ctx
         self.grid = grid
-        defines: dict = dict(COVER_DEFINES)
+        defines: dict = {**COVER_DEFINES, **attribute_locations(BEAM_INSTANCE_DTYPE)}
         if kernel == "epanechnikov":
             defines["KERNEL_EPANECHNIKOV"] = None
         if grid is not None:

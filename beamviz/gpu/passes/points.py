@@ -11,7 +11,11 @@ from __future__ import annotations
 import moderngl
 
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
-from beamviz.gpu.layouts import POINT_INSTANCE_DTYPE, point_vertex_content
+from beamviz.gpu.layouts import (
+    POINT_INSTANCE_DTYPE,
+    attribute_locations,
+    point_vertex_content,
+)
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
 from beamviz.scene.camera import PinholeCamera
@@ -24,7 +28,9 @@ class PointSplatPass(SplatPass):
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str) -> None:
         self.ctx = ctx
-        defines: dict = {"KERNEL_EPANECHNIKOV": None} if kernel == "epanechnikov" else {}
+        defines: dict = attribute_locations(POINT_INSTANCE_DTYPE)
+        if kernel == "epanechnikov":
+            defines["KERNEL_EPANECHNIKOV"] = None
         self.program = shaders.program(ctx, "passes/points.glsl", defines)
         self.instances = InstanceBuffer(ctx, self.program, POINT_INSTANCE_DTYPE,
                                         point_vertex_content)

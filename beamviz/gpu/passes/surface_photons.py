@@ -24,6 +24,8 @@ from beamviz.gpu.layouts import (
     SURFACE_PHOTON_INSTANCE_DTYPE,
     TRIANGLE_BINDING,
     TRIANGLE_UNIT,
+    attribute_locations,
+    surface_photon_vertex_content,
 )
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import DefineValue, ShaderLibrary
@@ -40,6 +42,7 @@ class SurfacePhotonPass(SplatPass):
         self.ctx = ctx
         self.grid = grid
         defines: dict[str, DefineValue] = {
+            **attribute_locations(SURFACE_PHOTON_INSTANCE_DTYPE),
             "TRIANGLE_BINDING": TRIANGLE_BINDING,
             "DISTANCE_UNIT": DISTANCE_UNIT,
             "TRIANGLE_UNIT": TRIANGLE_UNIT,
@@ -51,7 +54,7 @@ class SurfacePhotonPass(SplatPass):
             defines["GRID_MEDIA"] = None
         self.program = shaders.program(ctx, "passes/surface_photons.glsl", defines)
         self.instances = InstanceBuffer(ctx, self.program, SURFACE_PHOTON_INSTANCE_DTYPE,
-                                        _vertex_content)
+                                        surface_photon_vertex_content)
 
     def execute(self, target: PassTarget, surfaces: SurfacePass,
                 camera_textures: CameraTextures, camera: PinholeCamera, radius: float,
@@ -73,8 +76,3 @@ class SurfacePhotonPass(SplatPass):
         camera_textures.bind_depth(CAMERA_DEPTH_UNIT)
         self.instances.splat(target, camera, jitter, near, far, radius=radius,
                              layers=camera_textures.layers, uniforms=uniforms)
-
-
-
-def _vertex_content(program: moderngl.Program, buffer: moderngl.Buffer) -> tuple:
-    return (buffer, "3f 3f 3f/i", "in_position", "in_normal", "in_flux")
