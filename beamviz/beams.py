@@ -48,7 +48,7 @@ BEAM_DTYPE = np.dtype([
     ("bounce", np.int32),          # scattering events before this segment (0 = from a light)
     ("path", np.int32),            # light path index within the pass (for diagnostics)
     ("width", np.float64, 2),      # kernel radius at pass 1 at the start and at the end, m
-                                   # (linear between; photon differentials, theory.md §7)
+                                   # (linear between; photon differentials, docs/theory.md §7)
 ])
 
 
@@ -146,7 +146,7 @@ POINT_DTYPE = np.dtype([
 @dataclass(frozen=True)
 class PointBatch(_Records):
     """One pass's volume photons. Their power carries the collision weight σs Tr / pdf
-    (σs/σt in grey media), so point-data estimators take no explicit σs (theory.md §1)."""
+    (σs/σt in grey media), so point-data estimators take no explicit σs (docs/theory.md §1)."""
 
     data: np.ndarray
 

@@ -1,4 +1,5 @@
-"""Specular camera paths (theory.md §12): camera rays continued through mirrors and dielectrics.
+"""Specular camera paths (docs/theory.md §12): camera rays continued through mirrors and
+dielectrics.
 
 A pixel ray that ends on a mirror or a dielectric goes on as a new segment, up to
 `render.camera_depth` specular events. A mirror reflects it (throughput × 1). A dielectric

@@ -1,6 +1,6 @@
 """The progressive schedule and the running average.
 
-Radius rule (Knaus & Zwicker 2011, adopted by PPB; theory.md §3.1), passes numbered from 1:
+Radius rule (Knaus & Zwicker 2011, adopted by PPB; docs/theory.md §3.1), passes numbered from 1:
 r_{i+1}^D = r_i^D (i + α)/(i + 1), i.e. r_i^D = r_1^D ∏_{k=1}^{i-1} (k + α)/(k + 1), with D the
 blur dimension of the estimator (1 for Beam×Beam 1D).
 """
@@ -55,7 +55,7 @@ def relative_widths(beams: BeamBatch, settings: RenderSettings) -> np.ndarray | 
 class RunningAverage:
     """Float64 running sum of per-pass images; `mean` is what the display shows.
 
-    A float64 sum keeps the low bits over thousands of passes (theory.md §4.4).
+    A float64 sum keeps the low bits over thousands of passes (docs/theory.md §4.4).
     """
 
     def __init__(self, shape: tuple[int, ...]) -> None:

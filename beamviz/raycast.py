@@ -1,7 +1,7 @@
 """The ray engine: Embree (through embreex) over the prepared scene's triangles.
 
 Embree works in float32, so the triangles are stored relative to the centre of their bounds
-(precision then follows the scene's size, not its distance from the origin, theory.md §6)
+(precision then follows the scene's size, not its distance from the origin, docs/theory.md §6)
 and rays are cast from origins nudged off their surface by the scene's ray epsilon; every
 caller gets float64 distances back.
 """

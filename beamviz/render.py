@@ -26,7 +26,7 @@ from beamviz.shoot.rng import STREAM_CAMERA, STREAM_LENS, pass_rng
 from beamviz.shoot.shooter import EnergyLedger, ShotPass, shoot_pass
 
 BB1D_DIMENSION = 1  # blur dimension of the GPU's Beam×Beam 1D estimate
-SURFACE_DIMENSION = 2  # blur dimension of the surface photons' disc kernel (theory.md §3.1)
+SURFACE_DIMENSION = 2  # blur dimension of the surface photons' disc kernel (docs/theory.md §3.1)
 
 
 class Backend(Protocol):

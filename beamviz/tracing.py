@@ -1,7 +1,7 @@
 """Rays walked through invisible medium boundaries to the first visible surface.
 
 Camera rays and shadow rays both need the list of media they cross on the way (for
-transmittance, theory.md §1 Tr = exp(-∫σt)), and they stop at the first surface that is not
+transmittance, docs/theory.md §1 Tr = exp(-∫σt)), and they stop at the first surface that is not
 a NULL interface.
 """
 

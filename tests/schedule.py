@@ -17,7 +17,7 @@ ALPHAS = (0.3, 0.8, 1.0)
 
 
 def closed_form_radius(i: int, r1: float, alpha: float, dimension: int) -> float:
-    """r_i = r_1 (Γ(i+α)/(Γ(1+α)Γ(i+1)))^(1/D), theory.md §3.1 (no floor: the cases checked
+    """r_i = r_1 (Γ(i+α)/(Γ(1+α)Γ(i+1)))^(1/D), docs/theory.md §3.1 (no floor: the cases checked
     stay far above it)."""
     log_ratio = math.lgamma(i + alpha) - math.lgamma(1.0 + alpha) - math.lgamma(i + 1.0)
     return r1 * math.exp(log_ratio / dimension)

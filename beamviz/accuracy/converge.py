@@ -255,7 +255,7 @@ def summarize(curves: list[Curve], reference: Reference, *, scene_name: str, tim
                          + " | ".join(cells) + " |")
         lines.append("")
     lines.append("Late slope: log-log slope of the error against passes over the last four "
-                 "octaves (passes N/16 … N). Theory (theory.md §3.2) for blur dimension D "
+                 "octaves (passes N/16 … N). Theory (docs/theory.md §3.2) for blur dimension D "
                  "(1 for bb1d): the noise falls as N^(−α/2), the bias as N^(−2(1 − α)/D) "
                  "where the radiance is smooth and N^(−(1 − α)/D) at sharp edges; so −0.4 "
                  "for bb1d at α = 0.8, and at α = 1 −0.5 while noise dominates, then 0 (a "

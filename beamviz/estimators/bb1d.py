@@ -1,6 +1,6 @@
-"""Beam×Beam 1D (the PPB estimator, theory.md §2.9), float64, over the (ray, beam) pairs the
+"""Beam×Beam 1D (the PPB estimator, docs/theory.md §2.9), float64, over the (ray, beam) pairs the
 spatial index proposes (estimators/spatial.py): pixel rays from one eye, or camera segments
-after mirrors and dielectrics (theory.md §12) from their own origins.
+after mirrors and dielectrics (docs/theory.md §12) from their own origins.
 
 For camera ray x_c + t ω_c and beam x_b + v ω_b, with w0 = x_b - x_c, cos = ω_c·ω_b and
 sin²θ = 1 - cos²:
@@ -15,7 +15,7 @@ for u < r, 0 < t_b < s (the first visible surface) and 0 < v_b < ℓ_b.
 Near-parallel pairs (sin²θ < PARALLEL_EPS, beamviz.numerics) would put 1/sinθ and a division
 by sin²θ into the sum, and dropping them (SmallUPBP's guard) removes all single scattering
 around the axis of a collimated beam seen end-on: the forward peak of a sunbeam. They use the
-Beam×Beam 2D estimate instead (theory.md §2.7: a box disc ⟂ the camera ray, integrated along
+Beam×Beam 2D estimate instead (docs/theory.md §2.7: a box disc ⟂ the camera ray, integrated along
 the beam), which the segment lengths keep finite at any angle:
     L_m += σs f Φ_b / (π r₂²) ∫ Tr_c(t_c(v)) Tr_b(v) dv   over the chord d_c(v) < r₂,
 with r₂ = progressive.parallel_radius (the r² rule from the same r₁ and α) and the chord
@@ -27,7 +27,7 @@ inside one medium, so ∫ Tr is exact from its two ends; in a grid medium the de
 along the beam, and the chord is integrated by 4-point Gauss–Legendre (numerics.CHORD_*).
 The GPU (shaders/passes/beams.glsl) evaluates the same formulas.
 
-Adaptive beam widths (theory.md §7, shoot/differentials.py) give each beam relative widths
+Adaptive beam widths (docs/theory.md §7, shoot/differentials.py) give each beam relative widths
 (w_0, w_1) at its start and end: the pair's kernel radius is r (w_0 + (w_1 - w_0) v_b/ℓ_b),
 linear along the beam as SmallUPBP's per-beam radii, so the kernel is normalised with the
 radius at the blur point; a near-parallel pair's disc is r₂ (w_0 + w_1)/2, the beam's mean.

@@ -1,6 +1,6 @@
-"""Photon-beam data with a 2D (disc) kernel: Point×Beam 2D (pb2d, theory.md §2.5) and the
+"""Photon-beam data with a 2D (disc) kernel: Point×Beam 2D (pb2d, docs/theory.md §2.5) and the
 two Beam×Beam 2D estimators (§2.7 and §2.8), named by geometry because which one the paper
-calls 2D₁ and which 2D₂ is unconfirmed (theory.md §10):
+calls 2D₁ and which 2D₂ is unconfirmed (docs/theory.md §10):
 
 bb2d-query (§2.7, kernel ⟂ the camera ray, integrated along the photon beam):
     L ≈ Σ_b Φ_b σs f ∫_{v-}^{v+} K2(d_c(v)) Tr_c(t_c(v)) Tr_b(v) dv,  t_c(v) = a + v cos,
@@ -11,7 +11,7 @@ bb2d-beam (§2.8, kernel ⟂ the photon beam, integrated along the camera ray):
     d_b(t)² = u² + sin²θ (t - t_b)², t-range |t - t_b| < H, v_b(t) ∈ [0, ℓ_b], [0, end_t].
 Both are closed form: on each camera-ray medium interval the optical depth Tr_c Tr_b is
 linear in the integration variable, with slope κ = σt,c cos + σt,b (query) or
-σt,c + σt,b cos (beam); in one medium both are κ = σt(1 + ω_b·ω_c) (theory.md §2.7). κ → 0
+σt,c + σt,b cos (beam); in one medium both are κ = σt(1 + ω_b·ω_c) (docs/theory.md §2.7). κ → 0
 when the beam heads straight at the camera, and κ < 0 can happen across media, so the
 integral is `exp_poly_integral` (series for small |κL|, always from the end where the
 exponential is largest). The box kernel is constant along the range; Epanechnikov is a

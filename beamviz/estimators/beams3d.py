@@ -1,4 +1,4 @@
-"""Photon-beam data with a 3D (ball) kernel: Point×Beam 3D (pb3d, theory.md §2.4) and
+"""Photon-beam data with a 3D (ball) kernel: Point×Beam 3D (pb3d, docs/theory.md §2.4) and
 Beam×Beam 3D (bb3d, §2.6).
 
 Beams carry uncollided flux (`BeamBatch`), so both take σs explicitly and Tr_b(v) =
@@ -10,7 +10,7 @@ pb3d: at a query point x on the camera ray,
     K3 e^{-σt v-} L φ0(σt L), Epanechnikov a quadratic profile (`exp_poly_integral`).
     The camera integral is stratified ray marching as in pp3d (step STEP_FRACTION·r, one
     offset per ray per pass, only in the walk's scattering intervals; σs and g are those
-    of the query point's medium, theory.md §2.4).
+    of the query point's medium, docs/theory.md §2.4).
 bb3d: L ≈ Σ_b Φ_b σs f ∫_t ∫_v K3 Tr_c(t) Tr_b(v) dv dt over the (t, v) ellipse, which
     has no elementary closed form: the inner v integral is the pb3d chord (exact), the
     outer t integral BB3D_NODES-point Gauss–Legendre quadrature over the ray's range inside

@@ -1,7 +1,7 @@
 """Pieces shared by the point and beam estimators: normalised kernels in 1, 2 and 3
 dimensions, the phase term towards the camera, the camera leg read from a `Walk` (interval
 tables, optical depth at any t, which intervals scatter), stable integrals of a quadratic
-times an exponential (the homogeneous closed forms, theory.md §2.3–§2.8 and §6), and the
+times an exponential (the homogeneous closed forms, docs/theory.md §2.3–§2.8 and §6), and the
 enumeration of stratified ray-marching samples inside a range of t.
 
 Every function works on flat arrays of (ray, primitive) pairs, so the estimators stay fully
@@ -40,7 +40,7 @@ _SERIES_TERMS = 14  # (0.5)^14/14! ~ 1e-15: the series is exact to float64 there
 
 
 def kernel_norm(dimension: int, radius: float, kernel: str) -> float:
-    """Normalisation N of the D-dimensional kernel K(d) = N · profile(d) (theory.md §1):
+    """Normalisation N of the D-dimensional kernel K(d) = N · profile(d) (docs/theory.md §1):
     box 1/(2r), 1/(πr²), 3/(4πr³); Epanechnikov 3/(4r), 2/(πr²), 15/(8πr³)."""
     r = radius
     table = {
@@ -76,7 +76,7 @@ def kernel_3d(d2: np.ndarray, radius: float, kernel: str) -> np.ndarray:
 def phase_to_camera(cos: np.ndarray, sin2: np.ndarray, g: np.ndarray) -> np.ndarray:
     """HG f(ω, -ω_c) for light travelling along ω scattered towards the eye, given
     cos = ω·ω_c and sin² = 1 - cos². 1 - cos θ_scatter = 1 + ω·ω_c, written as
-    sin²/(1 - ω·ω_c) when ω comes at the eye (no cancellation, theory.md §6)."""
+    sin²/(1 - ω·ω_c) when ω comes at the eye (no cancellation, docs/theory.md §6)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         near = sin2 / (1.0 - cos)
     return hg_eval(np.where(cos < 0, near, 1.0 + cos), g)
@@ -85,7 +85,7 @@ def phase_to_camera(cos: np.ndarray, sin2: np.ndarray, g: np.ndarray) -> np.ndar
 def _phi(x: np.ndarray, order: int) -> list[np.ndarray]:
     """φ_n(x) = ∫_0^1 u^n e^{-x u} du for n = 0..order (≤ 2) and x ≥ 0.
 
-    φ_0 = -expm1(-x)/x is accurate for every x > 0 (expm1 does not cancel; theory.md §6).
+    φ_0 = -expm1(-x)/x is accurate for every x > 0 (expm1 does not cancel; docs/theory.md §6).
     For n ≥ 1 the upward recurrence φ_n = (n φ_{n-1} - e^{-x}) / x cancels at small x, so
     x < SERIES_BELOW uses the power series Σ_k (-x)^k / (k! (n + k + 1)) instead.
     """
@@ -114,7 +114,7 @@ def _phi(x: np.ndarray, order: int) -> list[np.ndarray]:
 def exp_poly_integral(tau_a: np.ndarray, kappa: np.ndarray, length: np.ndarray,
                       c0: np.ndarray, c1: np.ndarray | None = None,
                       c2: np.ndarray | None = None) -> np.ndarray:
-    """∫_0^L (c0 + c1 s + c2 s²) exp(-(τ_a + κ s)) ds, stable for every κL (theory.md §6).
+    """∫_0^L (c0 + c1 s + c2 s²) exp(-(τ_a + κ s)) ds, stable for every κL (docs/theory.md §6).
 
     tau_a : (P, 3) optical depth at s = 0; kappa : (P, 3) its slope in s (any sign);
     length : (P,) L ≥ 0; c0, c1, c2 : (P,) polynomial (the kernel profile along s; box:
@@ -210,7 +210,7 @@ class CameraLeg:
 
     def depth(self, ray: np.ndarray, t: np.ndarray, k: np.ndarray | None = None) -> np.ndarray:
         """Optical depth (P, 3) from the eye to distance t along ray `ray` (all media
-        crossed, theory.md §1). `k` is the interval of t when already known."""
+        crossed, docs/theory.md §1). `k` is the interval of t when already known."""
         if k is None:
             k = self.locate(ray, t)
         k = np.minimum(k, self.intervals - 1)

@@ -4,10 +4,10 @@ The acceleration structure (`spatial.RayBins`) proposes candidates; this module 
 for each, the quantities every estimator needs and drops the pairs whose kernel support
 cannot touch the ray.
 
-Points (theory.md §2.2): w = x_i - x_c, t_i = w·ω_c, d_i² = |w × ω_c|² (the cross product
+Points (docs/theory.md §2.2): w = x_i - x_c, t_i = w·ω_c, d_i² = |w × ω_c|² (the cross product
 keeps d_i accurate far from the eye), chord half-length h = √(r² - d_i²).
 
-Beams (theory.md §2.9, the forms of bb1d.py): w0 = x_b - x_c, a = w0·ω_c, β = w0·ω_b,
+Beams (docs/theory.md §2.9, the forms of bb1d.py): w0 = x_b - x_c, a = w0·ω_c, β = w0·ω_b,
 cos = ω_c·ω_b, sin²θ = 1 - cos², m = ω_b × w0 and c = ω_c·m, so that
     u² = c²/sin²θ,  t_b = (a - β cos)/sin²θ,  v_b = (a cos - β)/sin²θ.
 The squared distance from the ray point x_t to the beam line is u² + sin²θ (t - t_b)², and

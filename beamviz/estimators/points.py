@@ -1,8 +1,8 @@
 """Photon-point data estimators: Point×Point 3D (pp3d), Beam×Point 2D (bp2d, the beam
-radiance estimate) and Beam×Point 3D (bp3d), theory.md §2.1–§2.3.
+radiance estimate) and Beam×Point 3D (bp3d), docs/theory.md §2.1–§2.3.
 
 Points carry power with the collision weight σs/σt folded in (`PointBatch`), so these
-estimators take no explicit σs (theory.md §1). Their camera-side integral is restricted to
+estimators take no explicit σs (docs/theory.md §1). Their camera-side integral is restricted to
 the walk's scattering intervals before end_t (σs = 0 elsewhere, so the true integrand
 vanishes there), and it is attenuated by the walk's optical depth through every medium.
 
@@ -17,7 +17,7 @@ pp3d: L ≈ Σ_k Δ Tr_c(t_k) Σ_i K3(|x_{t_k} - x_i|) f(ω_i, -ω_c) Φ_i
 bp2d: L ≈ Σ_{i: d_i < r} K2(d_i) Tr_c(t_i) f(ω_i, -ω_c) Φ_i (disc ⟂ the ray, t exact).
 bp3d: L ≈ Σ_i f Φ_i ∫_{t_i - h}^{t_i + h} K3 Tr_c(t) dt, chord through the ball,
     integrated exactly per medium interval: box K3 gives K3 e^{-τ(A)} L φ0(σt L) with
-    φ0(x) = -expm1(-x)/x (theory.md §6); the Epanechnikov profile is a quadratic in t, done
+    φ0(x) = -expm1(-x)/x (docs/theory.md §6); the Epanechnikov profile is a quadratic in t, done
     with `exp_poly_integral`.
 """
 

@@ -1,5 +1,5 @@
 """The medium-radiance estimators by name, with their blur dimension and the photon data they
-read, so the renderer picks the radius rule (r^D, theory.md §3.1) and what to shoot."""
+read, so the renderer picks the radius rule (r^D, docs/theory.md §3.1) and what to shoot."""
 
 from __future__ import annotations
 
@@ -93,7 +93,7 @@ def _exact(fn, name: str, data: str) -> Callable[[EstimateInputs], np.ndarray]:
     return evaluate
 
 
-# Query × Data (blur), theory.md §2; `dimension` is the D of the radius rule r^D (§3.1).
+# Query × Data (blur), docs/theory.md §2; `dimension` is the D of the radius rule r^D (§3.1).
 ESTIMATORS: dict[str, Estimator] = {e.name: e for e in (
     Estimator("pp3d", 3, True, _marched(points.pp3d, "pp3d", "points"),
               "Point×Point 3D (volumetric photon mapping, ray marched)"),

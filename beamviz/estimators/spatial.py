@@ -4,7 +4,7 @@ Every camera ray starts at the same eye, so "which rays pass within ρ of this p
 question about directions. The rays are projected gnomonically onto the plane one unit in
 front of the eye (frame f = their mean direction, e1, e2): X = d·e1/(d·f), Y = d·e2/(d·f),
 and binned into a uniform 2D grid sorted row by row (a CSR table), as Tungsten's frustum
-binner does for beams (theory.md §4.2).
+binner does for beams (docs/theory.md §4.2).
 
 Bound [D]: a ray whose plane point differs by δ from a sphere centre's projection
 (X_c/z_c, Y_c/z_c), z_c = (c - eye)·f > 0, passes at least z_c |δ| / W from the centre,
@@ -19,7 +19,7 @@ within r of a piece lie in the box of its two projected ends grown by r W / z_mi
 superset; each estimator then applies its exact support test. Directions spread wider than
 d·f < MIN_FORWARD (> 78° off their mean) fall back to testing every pair.
 
-Camera segments after a mirror or a dielectric (theory.md §12) share no eye. For them,
+Camera segments after a mirror or a dielectric (docs/theory.md §12) share no eye. For them,
 `segment_pairs` cuts both the segments and the beams into pieces no longer than L and
 finds the pieces whose centres lie within L + r of each other with a k-d tree (scipy): two
 points of two pieces are at most L/2 from their centres, so every pair of segments that

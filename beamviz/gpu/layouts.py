@@ -8,7 +8,7 @@
   points, texture units and codes that reach GLSL as defines.
 
 Every eye-relative quantity is formed in float64 on the CPU and only then rounded to
-float32, so precision holds far from the origin (theory.md §6).
+float32, so precision holds far from the origin (docs/theory.md §6).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ BEAM_INSTANCE_DTYPE = np.dtype([
 POINT_INSTANCE_DTYPE = np.dtype([
     ("position", np.float32, 3),  # location 0: photon position - eye, m
     ("dir", np.float32, 3),       # location 1: unit travel direction ω_i
-    ("flux", np.float32, 3),      # location 2: Φ_i, W (σs/σt already folded in, theory.md §1)
+    ("flux", np.float32, 3),      # location 2: Φ_i, W (σs/σt already folded in, docs/theory.md §1)
     ("g", np.float32),            # location 3: HG asymmetry of the photon's medium
 ])
 

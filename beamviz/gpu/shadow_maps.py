@@ -258,7 +258,7 @@ def build_shadow_map(
     texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
     depth = ctx.depth_renderbuffer(size)
     fbo = ctx.framebuffer(color_attachments=[texture], depth_attachment=depth)
-    # Light-relative positions, made in float64 (theory.md 4.4, as the camera's are).
+    # Light-relative positions, made in float64 (docs/theory.md 4.4, as the camera's are).
     positions = np.ascontiguousarray((triangles - origin).reshape(-1, 3), np.float32)
     buffer = ctx.buffer(positions.tobytes()) if len(positions) else None
     vao = ctx.vertex_array(program, [(buffer, "3f", "in_position")]) if buffer else None

@@ -3,7 +3,7 @@ ray-marched table and, at low resolution, the GPU's progressive deep shadow map.
 
 A table holds, for each ray, τ at S + 1 evenly spaced distances from 0 to the ray's `far`
 (where it leaves the grid media, or meets a surface); τ between samples is interpolated
-linearly, the ray-marching analogue of "interpolate τ, never Tr" (theory.md §5.2).
+linearly, the ray-marching analogue of "interpolate τ, never Tr" (docs/theory.md §5.2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The progressive deep shadow map of the camera rays through grid media (theory.md §5.2,
+"""The progressive deep shadow map of the camera rays through grid media (docs/theory.md §5.2,
 option A): a low-resolution camera-space map of optical depth as a function of distance.
 
 Each pass traces one ray per map texel through a randomly jittered point of the texel's

@@ -127,7 +127,7 @@ class PinholeCamera:
     def world_to_clip_camera_relative(self, near: float, far: float,
                                       jitter: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """Projection × rotation for positions given relative to the eye (x - eye), so that
-        float32 GPU coordinates stay precise far from the origin (theory.md §6)."""
+        float32 GPU coordinates stay precise far from the origin (docs/theory.md §6)."""
         return self.projection(near, far, jitter) @ self._look_from(np.zeros(3))
 
 

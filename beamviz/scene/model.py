@@ -61,7 +61,8 @@ class RenderSettings:
         None (the default) takes SURFACE_RADIUS_FRACTION of the scene's extent (prepare.py).
     surface_alpha : the surface photons' radius reduction in (0, 1]: r_{i+1}² = r_i² (i+α)/(i+1).
     beam_width : "fixed" (every beam has the radius r_1 at pass 1) or "adaptive" (each beam
-        its own pass-1 width from its photon differential, theory.md §7; shoot/differentials.py).
+        its own pass-1 width from its photon differential, docs/theory.md §7;
+        shoot/differentials.py).
     beam_width_min, beam_width_max : the clamp [r_min, r_max] of the adaptive widths in
         metres; None (the default) takes radius / ADAPTIVE_WIDTH_SPAN and
         radius · ADAPTIVE_WIDTH_SPAN (`adaptive_width_range`).

@@ -1,4 +1,4 @@
-"""Photon differentials (Igehy 1999; Schjøth et al. 2007; theory.md §7): the footprint each
+"""Photon differentials (Igehy 1999; Schjøth et al. 2007; docs/theory.md §7): the footprint each
 light path starts with. The kernels (shoot/kernels.py) carry it along the path and turn it
 into the widths of the path's beams.
 

@@ -20,7 +20,7 @@ differentials (shoot/differentials.py): `medium_step` turns them into its beams'
 `surface_step` carries them to the surface and through it by Igehy's (1999) rules: transfer,
 mirror reflection and refraction at the (planar) triangle. A medium collision or a diffuse
 bounce ends them (`coherent` false): they belong to the new random numbers and lose meaning
-(theory.md §7), so the path's later beams take the fixed radius r_1.
+(docs/theory.md §7), so the path's later beams take the fixed radius r_1.
 
 Everything a range writes is indexed by path (or by the range's own slice of an output),
 and the energy ledger is summed per fixed-size chunk, so the result never depends on how

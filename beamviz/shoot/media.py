@@ -1,9 +1,9 @@
 """Free-flight sampling and transmittance in homogeneous media.
 
-Chromatic σt uses one-sample spectral MIS (theory.md §2.11, Tungsten's scheme): a channel c is
+Chromatic σt uses one-sample spectral MIS (docs/theory.md §2.11, Tungsten's scheme): a channel c is
 picked uniformly, the distance is drawn ∝ σt_c exp(-σt_c d), and weights divide by the pdf
 averaged over channels. Weights are formed as ratios of exponentials in log space so thick
-media never produce 0/0 (theory.md §6).
+media never produce 0/0 (docs/theory.md §6).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Henyey–Greenstein phase function: evaluation (stable near the forward peak) and sampling.
 
-Convention (theory.md §1): f is normalised over the sphere, its argument is cos θ = ω_in·ω_out
+Convention (docs/theory.md §1): f is normalised over the sphere, its argument is cos θ = ω_in·ω_out
 with both directions pointing the way light travels, and g > 0 scatters forward.
 """
 
@@ -14,7 +14,8 @@ INV_4PI = 1.0 / (4.0 * np.pi)
 
 
 def one_minus_cos(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """1 - a·b for unit vectors (..., 3), accurate when a ≈ b: |a×b|²/(1 + a·b) (theory.md §6)."""
+    """1 - a·b for unit vectors (..., 3), accurate when a ≈ b: |a×b|²/(1 + a·b)
+    (docs/theory.md §6)."""
     cos = np.sum(a * b, axis=-1)
     cross2 = np.sum(np.cross(a, b) ** 2, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):

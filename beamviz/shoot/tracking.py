@@ -3,7 +3,7 @@
 Delta tracking draws tentative collisions against the medium's majorant σ̄ = σt·max(density)
 and accepts one with probability σt(x)/σ̄, which samples the true free-flight distribution
 without ever evaluating the transmittance; the light paths then carry short beams whose
-Tr_b/pdf ratio is exactly 1 (theory.md §2.11).
+Tr_b/pdf ratio is exactly 1 (docs/theory.md §2.11).
 """
 
 from __future__ import annotations

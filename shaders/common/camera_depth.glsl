@@ -5,7 +5,7 @@
 // k < u_layers (beamviz/gpu/targets.py CameraTextures). Layer 0 is always the ray's origin,
 // (0, 0), so it is never read (one texture fetch less per call: beam pass fragments make
 // one call each, BENCHMARKS.md "Beam pass fragment cost"). Between boundaries the medium is
-// homogeneous, so optical depth is linear in t: interpolate tau, never Tr (theory.md 5.2).
+// homogeneous, so optical depth is linear in t: interpolate tau, never Tr (docs/theory.md 5.2).
 //
 //   camera_optical_depth(texel, t) -> optical depth (rgb, >= 0) from the eye to distance t
 //                                     [m] along the ray of pixel `texel`; constant past the
@@ -15,7 +15,7 @@
 //                                     u_camera_scatters is 1 for t_k <= t < t_(k+1)); false
 //                                     past the last boundary. The point-data estimate
 //                                     counts photons only there, as the CPU's CameraLeg
-//                                     does (sigma_s = 0 elsewhere; theory.md 2.2).
+//                                     does (sigma_s = 0 elsewhere; docs/theory.md 2.2).
 
 //
 // With GRID_MEDIA defined, the optical depth of the grid medium is added from this pass's
@@ -44,7 +44,7 @@ float grid_optical_depth(vec2 image, float t) {
 #endif
 
 // Optical depth along the pixel ray at distance t: linear between stored boundaries (exact
-// for piecewise-homogeneous media, theory.md 5.2's "interpolate tau, never Tr").
+// for piecewise-homogeneous media, docs/theory.md 5.2's "interpolate tau, never Tr").
 vec3 camera_optical_depth(ivec2 texel, float t) {
     vec4 prev = vec4(0.0);  // layer 0 is the ray's origin: t_0 = 0, tau = 0 (tracing.Walk)
     for (int k = 1; k < u_layers; ++k) {

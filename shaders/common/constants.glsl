@@ -11,7 +11,7 @@
 //
 // Shared with the CPU code (float; defined once in beamviz/numerics.py, which the shader
 // library writes as defines before every program; compiling without them is an error):
-//   PARALLEL_EPS         Beam x Beam 1D (theory.md 2.9 and 6): a camera-ray/beam pair with
+//   PARALLEL_EPS         Beam x Beam 1D (docs/theory.md 2.9 and 6): a camera-ray/beam pair with
 //                        |w_c x w_b|^2 < PARALLEL_EPS is evaluated with the finite Beam x Beam
 //                        2D form (passes/beams.glsl near_parallel_radiance), because 1/sin and
 //                        the closest-point formulas, which divide by |w_c x w_b|^2, blow up.

@@ -15,7 +15,7 @@
 //                               guards it)                               (float; vec3 / float)
 //   expm1_neg_over(x, L)     -> (1 - exp(-x L)) / x = integral of exp(-x t) dt over t in [0, L]
 //                               (float or vec3 x). x: a rate [1/length] (sigma_t, or kappa of
-//                               theory.md 2.7), any sign; L: a finite length >= 0. Result in
+//                               docs/theory.md 2.7), any sign; L: a finite length >= 0. Result in
 //                               [length]; tends to L as x -> 0 (exactly L at x = 0).
 //   orthonormal_basis(n, e1, e2)
 //                            -> out e1, e2: unit vectors with (e1, e2, n) orthonormal, for a
@@ -65,9 +65,9 @@ vec3 safe_div(vec3 a, float b) {
 
 float expm1_neg_over(float x, float L) {
     float y = x * L;
-    // 1 - exp(-y) cancels as y -> 0 (theory.md 6, "sigma_t -> 0"): float32 keeps about
+    // 1 - exp(-y) cancels as y -> 0 (docs/theory.md 6, "sigma_t -> 0"): float32 keeps about
     // 6e-8 / y of it, 6e-4 relative at y = 1e-4. Below EXPM1_SERIES_MAX use the Taylor series
-    // L (1 - y/2 + y^2/6 - y^3/24 + y^4/120); its first two terms are the theory.md form,
+    // L (1 - y/2 + y^2/6 - y^3/24 + y^4/120); its first two terms are the docs/theory.md form,
     // the rest let the switch sit at y = 0.1 with truncation error y^5/720 < 1.4e-8.
     if (abs(y) < EXPM1_SERIES_MAX) {
         return L * (1.0 - y * (0.5 - y * (1.0 / 6.0 - y * (1.0 / 24.0 - y * (1.0 / 120.0)))));

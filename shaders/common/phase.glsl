@@ -1,6 +1,6 @@
 // common/phase.glsl -- the Henyey-Greenstein phase function, evaluated without cancellation.
 //
-// Convention (theory.md 1): cos_theta = dot(w_in, w_out), where w_in is the direction light
+// Convention (docs/theory.md 1): cos_theta = dot(w_in, w_out), where w_in is the direction light
 // travels before scattering and w_out the direction after, so g > 0 scatters forward (peak at
 // cos_theta = 1). In the beam estimators the phase term is f(w_b, -w_c), so there
 // cos_theta = -dot(w_b, w_c). The function is normalised over the sphere (integral = 1):
@@ -8,7 +8,7 @@
 //   f(cos) = (1 - g^2) / (4 pi (1 + g^2 - 2 g cos)^(3/2))
 //
 // Why not write the denominator as it stands: 1 + g^2 - 2 g cos cancels in float32 near the
-// peak (about 9 % error at g = 0.999, cos = 1 - 1e-7; theory.md 6). The same quantity is
+// peak (about 9 % error at g = 0.999, cos = 1 - 1e-7; docs/theory.md 6). The same quantity is
 //   (1 - g)^2 + 2 g (1 - cos)   -- a sum of non-negative terms when g >= 0,
 //   (1 + g)^2 - 2 g (1 + cos)   -- a sum of non-negative terms when g < 0,
 // and 1 - cos (resp. 1 + cos) near the peak comes from the cross product, |a x b|^2 / (1 +- cos),

@@ -1,12 +1,12 @@
 // passes/beams.glsl -- photon beams as camera-facing axial billboards, Beam x Beam 1D kernel.
 //
 // One instance per beam, four vertices (a triangle strip). Positions are relative to the eye
-// (theory.md 4.4: camera-relative float64 on the CPU, then float32), so the eye is the origin.
-// The billboard is only a coverage proxy (theory.md 4.3): it contains the beam axis, faces
+// (docs/theory.md 4.4: camera-relative float64 on the CPU, then float32), so the eye is the origin.
+// The billboard is only a coverage proxy (docs/theory.md 4.3): it contains the beam axis, faces
 // the eye, has the conservative half-width w = r D / sqrt(D^2 - r^2) (D = eye-to-line
 // distance) and its ends are pushed out by |z| w^2 / D^2, so every pixel whose ray passes
 // within r of the beam segment gets a fragment. Each fragment then rebuilds its pixel ray and
-// evaluates the exact estimator (theory.md 2.9):
+// evaluates the exact estimator (docs/theory.md 2.9):
 //   K_r(u) sigma_s f(w_b, -w_c) Phi Tr_c(t_b) Tr_b(v_b) / sin(theta)
 // for u < r, 0 < t_b < s (the first visible surface), 0 < v_b < length. The closest-point
 // parameter comes from the float64-made m as t_b = -(m . n) / |n|^2 (n = w_c x w_b), then
@@ -26,7 +26,7 @@
 //   in_grid    1 for a short beam in the grid medium (sigma_s scales with the density at the
 //              blur point; its Tr_b/pdf = 1, so in_sigma_t is 0), else 0
 //   in_width   the beam's width at its start and end relative to u_radius (adaptive beam
-//              widths, theory.md 7; 1 and 1 for fixed ones): the kernel radius at v is
+//              widths, docs/theory.md 7; 1 and 1 for fixed ones): the kernel radius at v is
 //              u_radius (w0 + (w1 - w0) v / length), as beamviz/estimators/bb1d.py. The
 //              billboard is built for the larger end, which bounds the radius on the segment,
 //              so its coverage stays conservative; near-parallel discs are u_parallel_radius
@@ -47,7 +47,7 @@
 #include "common/camera_depth.glsl"
 #include "common/camera_ray.glsl"
 
-// Guard band around the billboard, in pixels (theory.md 4.3): the rasterizer snaps vertices
+// Guard band around the billboard, in pixels (docs/theory.md 4.3): the rasterizer snaps vertices
 // to a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
 // snapped quad. Coverage is decided again per fragment, so over-covering only costs fill, and
 // the fill is the pass's cost on llvmpipe (BENCHMARKS.md, "Beam pass fragment cost"): the
@@ -64,7 +64,7 @@
 #endif
 #endif
 // Eye closer to the beam axis than this many radii: no billboard covers the beam, so the
-// instance becomes a full-screen quad (theory.md 4.3 fallback).
+// instance becomes a full-screen quad (docs/theory.md 4.3 fallback).
 #define EYE_INSIDE_FACTOR 1.01
 // The two draws of the pass (COVER): the billboards, whose fragments evaluate the 1D
 // estimate, and the squares around the beams' vanishing points, whose fragments evaluate the
@@ -224,7 +224,7 @@ float density_at(vec3 p) {
     return 1.0;
 }
 
-// Beam x Beam 2D (theory.md 2.7) of a near-parallel pair: a box disc of radius R =
+// Beam x Beam 2D (docs/theory.md 2.7) of a near-parallel pair: a box disc of radius R =
 // u_parallel_radius times the beam's mean width, perpendicular to the camera ray, integrated
 // along the beam over the chord where the beam point is within R of the camera line, the
 // beam's segment and 0 < t < s.
@@ -326,7 +326,7 @@ void main() {
         if (c * c >= widest * widest * sin2) {
             discard;
         }
-        float t_closest = -dot(v_m, n) / sin2;          // t_b of theory.md 2.9
+        float t_closest = -dot(v_m, n) / sin2;          // t_b of docs/theory.md 2.9
         float v_closest = t_closest * cos_cb - v_start_axial;  // v_b
         float s = texelFetch(u_surface_distance, texel, 0).r;
         if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {

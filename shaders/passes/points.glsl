@@ -1,18 +1,18 @@
 // passes/points.glsl -- photon points as camera-facing disc splats, Beam x Point 2D kernel.
 //
 // One instance per photon, four vertices (a triangle strip). Positions are relative to the
-// eye (theory.md 4.4: camera-relative float64 on the CPU, then float32), so the eye is the
-// origin. The quad is only a coverage proxy, like the beam billboards (theory.md 4.3): the
+// eye (docs/theory.md 4.4: camera-relative float64 on the CPU, then float32), so the eye is the
+// origin. The quad is only a coverage proxy, like the beam billboards (docs/theory.md 4.3): the
 // pixel rays that pass within r of a point at distance D > r form a cone of half-angle
 // asin(r / D) around its direction, which crosses the plane through the point
 // perpendicular to that direction in a disc of radius w = r D / sqrt(D^2 - r^2). The quad
 // is the square around that disc, grown by a guard band, so every pixel whose ray passes
 // within r of the point gets a fragment. Each fragment then rebuilds its pixel ray and
-// evaluates the exact beam radiance estimate term (theory.md 2.2):
+// evaluates the exact beam radiance estimate term (docs/theory.md 2.2):
 //   K2(d_i) Tr_c(t_i) f(w_i, -w_c) Phi_i      for d_i < r, 0 < t_i < s,
 // t_i in a scattering interval of the ray (as the CPU's CameraLeg restricts it), with
 // t_i = (x_i - eye).w_c and d_i = |(x_i - eye) x w_c| (no cancellation far from the eye).
-// Points carry power with sigma_s / sigma_t folded in, so there is no sigma_s (theory.md 1).
+// Points carry power with sigma_s / sigma_t folded in, so there is no sigma_s (docs/theory.md 1).
 //
 // Near plane and eye: every vertex has z = 0 in clip space, so the only clipping is against
 // the eye plane (w > 0). A pixel ray in the cone meets the quad's plane at a point in
@@ -34,7 +34,7 @@
 #include "common/camera_depth.glsl"
 #include "common/camera_ray.glsl"
 
-// Guard band around the quad, in pixels (theory.md 4.3): the rasterizer snaps vertices to
+// Guard band around the quad, in pixels (docs/theory.md 4.3): the rasterizer snaps vertices to
 // a sub-pixel grid, so a pixel centre just inside the exact extent can fall outside the
 // snapped quad. Coverage is decided again per fragment, so over-covering only costs fill.
 #define GUARD_PIXELS 1.0
@@ -98,7 +98,7 @@ void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     vec3 w_c = pixel_ray(gl_FragCoord.xy);  // as the CPU reference builds it
 
-    float t = dot(v_position, w_c);      // t_i of theory.md 2.2
+    float t = dot(v_position, w_c);      // t_i of docs/theory.md 2.2
     vec3 off_axis = cross(v_position, w_c);
     float d2 = dot(off_axis, off_axis);  // d_i^2
     float r2 = u_radius * u_radius;

@@ -1,4 +1,4 @@
-"""Hard cases stay finite and accurate on both backends (theory.md §6, docs/numerics.md).
+"""Hard cases stay finite and accurate on both backends (docs/theory.md §6, docs/numerics.md).
 
 Every case renders with all pixels finite and non-negative on the CPU reference and the GPU;
 where the float64 reference is the exact answer, the float32 GPU image is within the same

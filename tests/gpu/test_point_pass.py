@@ -137,7 +137,7 @@ def test_eye_inside_a_disc(gpu_ctx, kernel):
 
 def test_photons_whose_projection_leaves_the_medium(gpu_ctx):
     # spotlight_fog's fog box ends at x = 1.5. Photons just inside that face are counted
-    # only on rays whose projection point lies inside the fog (theory.md 2.2; the CPU's
+    # only on rays whose projection point lies inside the fog (docs/theory.md 2.2; the CPU's
     # CameraLeg): the GPU reads which ray intervals scatter from CameraTextures.
     scene = load_scene(data_folder("scenes") / "spotlight_fog.toml")
     prepared = prepare(replace(scene, film=replace(scene.film, width=64, height=48)))
@@ -160,7 +160,7 @@ def test_photons_whose_projection_leaves_the_medium(gpu_ctx):
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_kernel_value_against_the_formula(gpu_ctx, kernel):
     """One photon beside the ray of one pixel: that pixel holds K2(d) f Φ e^{-σt t} with
-    K2 = 1/(πr²) (box) or 2(1 - d²/r²)/(πr²) (Epanechnikov), the formula of theory.md §1."""
+    K2 = 1/(πr²) (box) or 2(1 - d²/r²)/(πr²) (Epanechnikov), the formula of docs/theory.md §1."""
     prepared = prepare(_scene(FOG_BOX, kernel=kernel))
     cam = prepared.camera
     row, col, t, r = 20, 37, 2.0, 0.05

@@ -447,7 +447,7 @@ def test_hg_phase_is_isotropic_below_threshold(run_probe) -> None:
 
 
 def test_hg_forward_peak_value(run_probe) -> None:
-    # Peak (1 + g) / (4 pi (1 - g)^2): 1.58e3 at g = 0.99 (theory.md 6).
+    # Peak (1 + g) / (4 pi (1 - g)^2): 1.58e3 at g = 0.99 (docs/theory.md 6).
     w = np.array([[0.0, 0.0, 1.0, 0.0]], np.float32)
     g = float(np.float32(0.99))
     out = run_probe("test/hg_dirs_probe.glsl", {"u_w_in": w, "u_w_out": w}, {"u_g": g})

@@ -1,8 +1,8 @@
 """The error of progressive Beam×Beam 1D against the analytic single-scattering reference
 (tests/analytic.py: a point light in a fog box, every camera ray ≥ 0.35 m from the light, so
-the radiance is smooth in view) falls at the rate theory.md §3 predicts.
+the radiance is smooth in view) falls at the rate docs/theory.md §3 predicts.
 
-Theory (theory.md §3.2, §9), blur dimension D = 1, passes numbered from 1, r_i ∝ i^{α−1}:
+Theory (docs/theory.md §3.2, §9), blur dimension D = 1, passes numbered from 1, r_i ∝ i^{α−1}:
 
 - noise: pass i has variance ∝ 1/r_i ∝ i^{1−α}, so the running mean of N passes has variance
   ∝ N^{−α} and an RMSE ∝ N^{−α/2}: −0.4 at α = 0.8;

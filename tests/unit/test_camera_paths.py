@@ -1,4 +1,4 @@
-"""Specular camera paths (beamviz/camera_paths.py, theory.md §12) against independent answers:
+"""Specular camera paths (beamviz/camera_paths.py, docs/theory.md §12) against independent answers:
 a mirror in fog against the single-scattering quadrature along the reflected path, and two
 invariants (a dielectric of ior 1 is invisible; a mirror shows the mirrored camera's view);
 the spatial index for rays that share no eye lists every pair the eye's index does."""

@@ -1,10 +1,10 @@
-"""The nine CPU estimators (theory.md §2): closed forms against quadrature, the limits that
+"""The nine CPU estimators (docs/theory.md §2): closed forms against quadrature, the limits that
 tie them together, kernel normalisation, the acceleration structure, the registry's radius
 rule dimensions, and convergence on the analytic single-scattering scene.
 
 Synthetic cases build a `Walk` by hand (rays from one eye through a vacuum gap and two
 homogeneous media), so every reference below is an independent scipy quadrature of the
-defining integral of theory.md §2, with nothing shared with the estimator code but the
+defining integral of docs/theory.md §2, with nothing shared with the estimator code but the
 phase function.
 """
 
@@ -328,7 +328,7 @@ def _random_rays(rng, n):
 
 @pytest.mark.parametrize("kernel", ["box", "epanechnikov"])
 def test_pp3d_averaged_over_offsets_is_bp3d(media, kernel):
-    """theory.md §2.3: Beam×Point 3D is the expected value of Point×Point 3D over the
+    """docs/theory.md §2.3: Beam×Point 3D is the expected value of Point×Point 3D over the
     ray-marching offsets."""
     rng = np.random.default_rng(3)
     dirs = _random_rays(rng, 24)
@@ -438,7 +438,7 @@ def test_bb2d_query_equals_bb2d_beam(media, kernel):
 @pytest.mark.parametrize("theta_deg", [90.0, 50.0, 15.0])
 @pytest.mark.parametrize("u_over_r", [0.0, 0.4, 0.8])
 def test_bb3d_tends_to_bb1d_epanechnikov_as_r_shrinks(media, theta_deg, u_over_r):
-    """theory.md §2.6 link: the box-kernel B×B 3D of an infinite beam crossing a ray at θ
+    """docs/theory.md §2.6 link: the box-kernel B×B 3D of an infinite beam crossing a ray at θ
     tends to B×B 1D with the Epanechnikov kernel as r → 0 (the ratio → 1 like O(σt r))."""
     dirs = np.array([RAY])
     walk = make_walk(1, [(6.0, 0)])
@@ -547,7 +547,7 @@ def test_grid_and_brute_force_give_the_same_image(media):
 
 # --- registry ---------------------------------------------------------------------------
 
-# Query × Data (blur): the blur dimension D of each radius rule r^D (theory.md §0, §3.1).
+# Query × Data (blur): the blur dimension D of each radius rule r^D (docs/theory.md §0, §3.1).
 BLUR = {"pp3d": 3, "bp2d": 2, "bp3d": 3, "pb3d": 3, "pb2d": 2, "bb3d": 3, "bb2d-query": 2,
         "bb2d-beam": 2, "bb1d": 1}
 POINT_DATA = {"pp3d", "bp2d", "bp3d"}
@@ -669,7 +669,7 @@ VARIANCE_DIMENSION = {"pp3d": 2, "bp2d": 2, "bp3d": 2, "pb3d": 1, "pb2d": 1, "bb
 
 
 def schedule_radius(i: int, alpha: float, dimension: int) -> float:
-    """r_i/r_1 from the closed form r_i^D = r_1^D Γ(i+α)/(Γ(1+α)Γ(i+1)) (theory.md §3.1),
+    """r_i/r_1 from the closed form r_i^D = r_1^D Γ(i+α)/(Γ(1+α)Γ(i+1)) (docs/theory.md §3.1),
     written out here so that the predictions below do not come from the code under test."""
     log_ratio = math.lgamma(i + alpha) - math.lgamma(1.0 + alpha) - math.lgamma(i + 1.0)
     return math.exp(log_ratio / dimension)
@@ -688,7 +688,7 @@ def predicted_rmse_ratio(name: str, few: int, many: int, alpha: float = 0.8) -> 
 
 def predicted_variance_growth(name: str, few: int, many: int, alpha: float = 0.8) -> float:
     """Mean per-pass variance of passes few+1..many over that of passes 1..few: Var_i ∝
-    r_i^-D', so a shrinking radius makes single passes noisier (theory.md §3.3); a radius
+    r_i^-D', so a shrinking radius makes single passes noisier (docs/theory.md §3.3); a radius
     that never shrinks gives 1."""
     d, dv = BLUR[name], VARIANCE_DIMENSION[name]
     w = [schedule_radius(i, alpha, d) ** -dv for i in range(1, many + 1)]
@@ -708,7 +708,7 @@ def test_converges_to_quadrature_isotropic(shots, name):
     That ratio cannot tell a shrinking radius from a frozen one here: at r = 0.05 the error
     is noise (the image mean is biased by < 0.3 %), and a frozen radius predicts 4^-1/2 =
     0.50, steeper than α = 0.8 (0.53–0.56); measured, bb1d gave 0.40 frozen and 0.48
-    shrinking. What does tell them apart is the noise of single passes (theory.md §3.3):
+    shrinking. What does tell them apart is the noise of single passes (docs/theory.md §3.3):
     Var_i ∝ r_i^-D', so passes N+1..4N are `predicted_variance_growth` times noisier than
     passes 1..N (1.11–1.37 by estimator) and a frozen radius gives 1. The measured growth
     must show at least half of the predicted excess and at most twice it. Measured on these

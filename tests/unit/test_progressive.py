@@ -30,7 +30,7 @@ def test_schedule_matches_recurrence(alpha, dimension):
 
 
 def test_schedule_asymptote_and_floor():
-    # r_i^D ≈ r_1^D i^{α-1}/Γ(1+α) for large i (theory.md §3.1).
+    # r_i^D ≈ r_1^D i^{α-1}/Γ(1+α) for large i (docs/theory.md §3.1).
     i, alpha = 10**6, 0.8
     assert radius_at(i, 1.0, alpha) == pytest.approx(i ** (alpha - 1) / math.gamma(1 + alpha),
                                                      rel=1e-5)
