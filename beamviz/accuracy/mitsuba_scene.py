@@ -44,8 +44,8 @@ The mapping, and why each piece is exact:
   events and the camera-side blur is one more interaction, so medium radiance holds paths of up
   to `max_bounces + 1` interactions: `max_depth = max_bounces + 2`. With `max_bounces = 0`
   this is exact single scattering plus direct light on surfaces, in both renderers, for any
-  diffuse, mirror or dielectric surfaces (specular surfaces only block light and appear black
-  through both cameras; Mitsuba's NEE is blocked by them as beamviz's shadow rays are).
+  diffuse, mirror or dielectric surfaces the camera does not see through (specular surfaces
+  only block light; Mitsuba's NEE is blocked by them as beamviz's shadow rays are).
 
 With `max_bounces ≥ 1` both renderers hold indirect light on diffuse surfaces (beamviz's
 from surface photons, with light paths of the same length: a photon stored after k ≤
@@ -54,8 +54,12 @@ interactions). One known mismatch remains, which `convert` refuses:
 
 - A path tracer cannot find light from a point or spot light reflected or refracted by a mirror
   or dielectric (no connection through a delta BSDF to a delta light), which beamviz's light
-  paths carry into the medium; and Mitsuba shows reflections that beamviz's camera does not.
-  Refused unless `allow_mismatch=True`.
+  paths carry into the medium. Refused unless `allow_mismatch=True`.
+- beamviz counts a camera path's specular events apart (`render.camera_depth`) from the
+  light path's (`max_bounces`); Mitsuba's one `max_depth` counts both. Where the camera sees
+  a mirror or dielectric with camera_depth > 0 no depth matches (with max_depth 2 the
+  mirror is black in Mitsuba and shows the fog in beamviz). Refused unless
+  `allow_mismatch=True`; camera_depth = 0 compares the two as before.
 """
 
 from __future__ import annotations
@@ -70,6 +74,7 @@ import numpy as np
 
 from beamviz.errors import SceneError
 from beamviz.numerics import ISOTROPIC_G  # |g| below it is written as Mitsuba's `isotropic`
+from beamviz.plan import plan_for
 from beamviz.raycast import MISS
 from beamviz.scene import geometry
 from beamviz.scene import model as m
@@ -339,7 +344,7 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
         if max_bounces >= 1 and isinstance(mat, m.Mirror | m.Dielectric):
             problem = (f"a {mat.type} surface with max_bounces = {max_bounces}: a path tracer "
                        "cannot find point/spot light reflected or refracted by it (beamviz's "
-                       "light paths can), and it shows reflections beamviz's camera does not")
+                       "light paths can)")
             if not allow_mismatch:
                 raise UnsupportedFeatureError(source, f"shape[{i}]", problem + "; use "
                                          "max_bounces = 0 or a diffuse material")
@@ -352,6 +357,16 @@ def convert(prepared: PreparedScene, *, spp: int = 64, allow_mismatch: bool = Fa
         if inside != VACUUM:
             entry["interior"] = _ref(inside)
         out[f"shape{i}"] = entry
+    camera_paths = plan_for(prepared).camera_paths
+    if camera_paths.on:
+        problem = (f"the camera sees mirror/dielectric surfaces with render.camera_depth = "
+                   f"{scene.render.camera_depth} ({camera_paths.why}): Mitsuba's max_depth "
+                   "counts camera-side specular events with the light path's, so no depth "
+                   "holds the same paths as beamviz")
+        if not allow_mismatch:
+            raise UnsupportedFeatureError(source, "render.camera_depth", problem + "; set "
+                                          "camera_depth = 0 to compare")
+        notes.append(problem)
     for i, medium in enumerate(scene.media):
         if medium.box is not None:
             out[f"medium{i}_box"] = {"type": "cube", "bsdf": {"type": "null"},

@@ -22,3 +22,18 @@ def assert_matches(got: np.ndarray, ref: np.ndarray, *, min_lit: int,
     err = rel_rmse(got, ref)
     assert err < TOLERANCE, f"relative RMSE {err:.2e} over {lit} lit pixels"
     return err
+
+
+def both_backends(ctx, prepared, beams, radius: float,
+                  jitter: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """One pass image of `beams` from the GPU (a fresh backend on `ctx`) and from the CPU
+    reference, for `assert_matches`."""
+    from beamviz.render_cpu import CpuBackend
+    from beamviz.render_gpu import GpuBackend
+
+    cpu = CpuBackend(prepared).render_pass(beams, radius, jitter)
+    backend = GpuBackend(prepared, ctx)
+    try:
+        return backend.render_pass(beams, radius, jitter), cpu
+    finally:
+        backend.close()

@@ -10,12 +10,11 @@ from dataclasses import replace
 import numpy as np
 
 from beamviz.render import Renderer, shoot_for_pass
-from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from tests.analytic import check_single_scattering_convergence, single_scattering_scene
-from tests.gpu.matching import assert_matches
+from tests.gpu.matching import assert_matches, both_backends
 from tests.scenes import FOG_BOX, with_changes
 from tests.sunbeam import sunbeam_dict
 
@@ -34,12 +33,7 @@ def _gpu_matches_cpu(ctx, prepared, radius, jitter=(0.17, -0.29)):
     shot = shoot_for_pass(prepared, 2, needs_points=False)
     widths = shot.beams["width"]
     assert widths.min() < widths.max()  # the beams' widths differ: the case tests them
-    cpu = CpuBackend(prepared).render_pass(shot.beams, radius, jitter)
-    backend = GpuBackend(prepared, ctx)
-    try:
-        gpu = backend.render_pass(shot.beams, radius, jitter)
-    finally:
-        backend.close()
+    gpu, cpu = both_backends(ctx, prepared, shot.beams, radius, jitter)
     return assert_matches(gpu, cpu, min_lit=prepared.camera.width * prepared.camera.height // 2)
 
 

@@ -13,11 +13,10 @@ import pytest
 
 from beamviz.numerics import PARALLEL_EPS
 from beamviz.render import Renderer, shoot_for_pass
-from beamviz.render_cpu import CpuBackend
 from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
-from tests.gpu.matching import assert_matches
+from tests.gpu.matching import assert_matches, both_backends
 from tests.scenes import with_changes
 from tests.sunbeam import (
     BEAMS,
@@ -52,12 +51,7 @@ def _near_parallel_pixels(prepared) -> int:
 def _gpu_matches_cpu(ctx, prepared, jitter=(0.0, 0.0)):
     shot = shoot_for_pass(prepared, 1, needs_points=False)
     radius = prepared.settings.radius
-    cpu = CpuBackend(prepared).render_pass(shot.beams, radius, jitter)
-    backend = GpuBackend(prepared, ctx)
-    try:
-        gpu = backend.render_pass(shot.beams, radius, jitter)
-    finally:
-        backend.close()
+    gpu, cpu = both_backends(ctx, prepared, shot.beams, radius, jitter)
     assert_matches(gpu, cpu, min_lit=prepared.camera.width * prepared.camera.height)
 
 

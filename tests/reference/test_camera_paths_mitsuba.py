@@ -37,7 +37,9 @@ GLASS_FOG = {
 
 def test_glass_box_of_fog_matches_mitsuba(mi):
     prepared = prepare(build(GLASS_FOG))
-    spec = convert(prepared)
+    # The depth that holds exactly beamviz's paths is set by hand below (see the docstring),
+    # so the converter's refusal of camera paths is waived.
+    spec = convert(prepared, allow_mismatch=True)
     scene = {**spec.scene, "integrator": {**spec.scene["integrator"], "max_depth": 3}}
     ref = render_spec(replace(spec, scene=scene, max_depth=3), spp=2048, seed=5)
     run, _ = render_beamviz(prepared, CpuBackend(prepared), passes=24, block=4)

@@ -68,6 +68,7 @@ def test_refuses_directional_light_naming_it():
 
 def test_refuses_specular_surfaces_with_multiple_bounces_unless_allowed():
     scene = scenes.build(scenes.SPOT_INTO_FOG, **{"render.max_bounces": 2,
+                                                  "render.camera_depth": 0,
                                                   "shape.1.material": {"type": "mirror"}})
     prepared = prepare(scene)
     with pytest.raises(UnsupportedFeatureError, match=r"shape\[1\]: a mirror surface with "
@@ -78,7 +79,19 @@ def test_refuses_specular_surfaces_with_multiple_bounces_unless_allowed():
     assert [n[:18] for n in spec.notes] == ["shape[1]: a mirror"]
     # With single scattering the same scene is exact.
     assert convert(prepare(scenes.build(scenes.SPOT_INTO_FOG, **{
-        "shape.1.material": {"type": "mirror"}}))).notes == ()
+        "shape.1.material": {"type": "mirror"}, "render.camera_depth": 0}))).notes == ()
+
+
+def test_refuses_a_mirror_the_camera_sees_through_camera_paths_unless_allowed():
+    """beamviz's camera paths count their specular events apart from the light path's;
+    Mitsuba's one max_depth cannot hold the same paths, so such a scene is refused."""
+    prepared = prepare(scenes.build(scenes.SPOT_INTO_FOG, **{
+        "shape.1.material": {"type": "mirror"}}))
+    with pytest.raises(UnsupportedFeatureError, match=r"render\.camera_depth: the camera sees "
+                                                 r"mirror/dielectric surfaces"):
+        convert(prepared)
+    notes = convert(prepared, allow_mismatch=True).notes
+    assert len(notes) == 1 and "camera_depth = 8" in notes[0]
 
 
 def test_spot_and_medium_parameters():

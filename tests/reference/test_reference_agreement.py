@@ -54,11 +54,13 @@ def _assert_means_agree(a) -> None:
 @pytest.mark.parametrize("block_material", ["diffuse", "mirror"])
 def test_spot_shining_into_fog(mi, make_backend, block_material):
     """Spot outside a fog box (g = 0.5, chromatic σs), a diffuse floor in the fog and a block
-    that is diffuse or a mirror (with max_bounces = 0 a mirror only casts a shadow and looks
-    black in both renderers)."""
+    that is diffuse or a mirror (with max_bounces = 0 and camera_depth = 0 a mirror only
+    casts a shadow and looks black in both renderers; the mirror seen by the camera is
+    tests/reference/test_camera_paths_mitsuba.py's case)."""
     material = ({"type": "mirror"} if block_material == "mirror"
                 else {"type": "diffuse", "albedo": [0.2, 0.5, 0.8]})
-    scene = scenes.build(scenes.SPOT_INTO_FOG, **{"shape.1.material": material})
+    scene = scenes.build(scenes.SPOT_INTO_FOG, **{"shape.1.material": material,
+                                                  "render.camera_depth": 0})
     a, _, ref, kept = _agreement(mi, make_backend, scene, snapshots=(16,))
     _assert_means_agree(a)
     assert a.block_rel_rmse < 0.035, a.describe()
