@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from beamviz.beams import BeamBatch
+from beamviz.camera_paths import trace_paths
 from beamviz.camera_trace import trace_camera
 from beamviz.estimators import bb1d
 from beamviz.plan import plan_for
@@ -228,3 +229,56 @@ def test_segment_index_lists_every_close_pair():
     close = {(int(a), int(b)) for a, b in zip(ray[dist < r], beam[dist < r], strict=True)}
     assert len(close) > 20
     assert close <= {(int(a), int(b)) for a, b in found}
+
+
+def _snell_window_scene():
+    """A camera under water (a dielectric box of ior 1.33 filled with clear water) looking
+    straight up at its flat top face 1 m above, with a 120° field of view."""
+    return prepare(build({
+        "film": {"width": 61, "height": 61},
+        "camera": {"position": [0.0, 0.0, 0.0], "look_at": [0.0, 1.0, 0.0],
+                   "up": [0.0, 0.0, 1.0], "fov": 120},
+        "render": {"max_bounces": 0, "camera_depth": 1},
+        "light": [{"type": "point", "position": [0.0, 3.0, 0.0], "power": [1.0, 1.0, 1.0]}],
+        "medium": [{"name": "water", "type": "homogeneous", "sigma_a": [0.01, 0.01, 0.01],
+                    "sigma_s": [0.01, 0.01, 0.01]}],
+        "shape": [{"type": "box", "min": [-20.0, -20.0, -20.0], "max": [20.0, 1.0, 20.0],
+                   "interior": "water", "material": {"type": "dielectric", "ior": 1.33}}],
+    }))
+
+
+def test_snells_window_and_total_internal_reflection_under_water():
+    """From below a flat water surface, rays steeper than the critical angle arcsin(1/1.33)
+    leave the water by Snell's law (sin θ_t = 1.33 sin θ_i, radiance scaled by 1.33²) with
+    probability 1 - F, and every ray beyond it is reflected back down (total internal
+    reflection): Snell's window. Fresnel's R at normal incidence is ((n - 1)/(n + 1))²."""
+    prepared = _snell_window_scene()
+    frame = trace_camera(prepared, (0.0, 0.0), shade_surfaces=False)
+    up = frame.directions[:, 1]
+    on_top = np.isclose(frame.walk.end_t * up, 1.0, atol=1e-4)  # the top face, 1 m above
+    cos_i = up
+    sin_i = np.sqrt(1.0 - cos_i**2)
+    critical = 1.0 / 1.33
+    inside, beyond = on_top & (sin_i < critical - 0.02), on_top & (sin_i > critical + 0.02)
+    assert inside.sum() > 100 and beyond.sum() > 100  # the window and its rim are in view
+    refracted = np.zeros(len(up))
+    trials = 60
+    for seed in range(trials):
+        (seg,) = trace_paths(prepared, prepared.camera.position, frame.directions, frame.walk,
+                             frame.grid_depth, np.random.default_rng(seed))
+        leaving = seg.directions[:, 1] > 0
+        pixel = seg.pixel[leaving]
+        refracted[pixel] += 1
+        # Snell's law and the n² radiance factor for every ray that leaves the water.
+        sin_t = np.sqrt(1.0 - seg.directions[leaving, 1] ** 2)
+        np.testing.assert_allclose(sin_t, 1.33 * sin_i[pixel], atol=1e-9)
+        np.testing.assert_allclose(seg.weight[leaving] / seg.weight[leaving].max(),
+                                   1.0, rtol=0, atol=0.05)  # 1.33² × Tr ≈ 1.33² everywhere
+        assert np.all(seg.weight[leaving] > 1.33**2 * 0.95)
+        # Beyond the critical angle every ray is reflected, whatever the draw.
+        assert not np.any(np.isin(pixel, np.flatnonzero(beyond)))
+    # Near the zenith the refracted share is 1 - R(0) = 1 - ((0.33)/(2.33))² ≈ 0.980.
+    zenith = on_top & (sin_i < 0.2)
+    share = refracted[zenith].sum() / (trials * zenith.sum())
+    expected = 1.0 - (0.33 / 2.33) ** 2
+    assert abs(share - expected) < 4 * np.sqrt(expected * (1 - expected) / (trials * zenith.sum()))
