@@ -52,3 +52,22 @@ def test_gpu_glass_ball_pass_matches_the_cpu(gpu_ctx):
     gpu, _ = _gpu(prepared, gpu_ctx, args, kwargs)
     assert_matches(gpu, cpu, min_lit=250)
     assert np.all(np.isfinite(gpu))
+
+
+def test_gpu_glass_ball_through_a_thin_lens_matches_the_cpu(gpu_ctx):
+    """Depth of field and camera paths together: the pass's lens sample moves the eye of the
+    rasterized primary segments and of the CPU-traced paths alike."""
+    from beamviz.render import pass_camera
+
+    prepared = prepare(build(BALL_SCENE, **{"shape.0.material.ior": 1.5,
+                                            "camera.lens_radius": 0.08,
+                                            "camera.focus_distance": 3.0}))
+    cam = pass_camera(prepared, 2)
+    assert np.linalg.norm(cam.lens_offset) > 0.01  # a lens point away from the centre
+    cpu, _, args, kwargs = _both(prepared)
+    kwargs = {**kwargs, "camera": cam}
+    cpu = CpuBackend(prepared).render_pass(*args, **kwargs)
+    gpu, _ = _gpu(prepared, gpu_ctx, args, kwargs)
+    assert_matches(gpu, cpu, min_lit=250)
+    pinhole = CpuBackend(prepared).render_pass(*args, **{**kwargs, "camera": prepared.camera})
+    assert np.abs(pinhole - cpu).max() > 0.05 * cpu.max()  # the lens changes the view
