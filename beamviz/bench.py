@@ -41,6 +41,7 @@ from beamviz.scene.load import render_settings
 from beamviz.scene.model import Scene
 from beamviz.scene.prepare import PreparedScene, prepare
 from beamviz.shoot.shooter import shoot_pass
+from beamviz.tracing import FAR
 
 
 @dataclass(frozen=True)
@@ -327,17 +328,64 @@ def run_dsm_bench(scene: Scene, *, resolutions: list[int], pass_counts: list[int
 CAMERA_PATH_PASSES = 3  # passes timed per scene (after one warm-up pass)
 
 
+def segment_pairs(ctx, shaders, segments, beams: BeamBatch, prepared: PreparedScene,
+                  radius: float) -> tuple[float, np.ndarray]:
+    """One brute-force GPU compute pass (shaders/bench/segment_pairs.glsl) of the camera
+    `segments` (`camera_paths.Segments`) against every beam, the other way to give the GPU
+    backend its secondary segments (docs/estimators.md): its ms (after a warm-up run) and
+    the medium radiance (S, 3) it gives each segment."""
+    media = prepared.media
+    end = np.where(np.isfinite(segments.walk.end_t), segments.walk.end_t, FAR)
+    seg = np.zeros((len(end), 8), np.float32)
+    seg[:, 0:3], seg[:, 3], seg[:, 4:7] = segments.origins, end, segments.directions
+    medium = beams["medium"]
+    rec = np.zeros((len(beams), 12), np.float32)
+    rec[:, 0:3], rec[:, 3] = beams["origin"], beams["length"]
+    rec[:, 4:7], rec[:, 7] = beams["direction"], media.g[medium]
+    with np.errstate(under="ignore"):
+        rec[:, 8:11] = beams["power"] * media.sigma_s[medium]
+    rec[:, 11] = media.sigma_t_uniform[medium].mean(axis=1)
+    shader = shaders.compute(ctx, "bench/segment_pairs.glsl")
+    buffers = [ctx.buffer(seg.tobytes()), ctx.buffer(rec.tobytes()),
+               ctx.buffer(reserve=max(len(end), 1) * 16)]
+    try:
+        for binding, buffer in enumerate(buffers):
+            buffer.bind_to_storage_buffer(binding)
+        shader["u_segments"], shader["u_beams"] = len(end), len(beams)
+        shader["u_radius"] = radius
+        groups = max(1, -(-len(end) // 64))
+
+        def run() -> None:
+            shader.run(groups)
+            ctx.finish()
+
+        run()
+        ms = _best_of(1, run) * 1e3
+        radiance = np.frombuffer(buffers[2].read(), np.float32).reshape(-1, 4)[:len(end), :3]
+        return ms, radiance.copy()
+    finally:
+        for buffer in buffers:
+            buffer.release()
+
+
 def run_camera_paths_bench(scenes: list[Scene], *, width: int, paths: int) -> str:
     """Per scene at `width` px wide (its own aspect): ms per pass of the CPU backend's
     primary rays (every pixel's Beam×Beam 1D and surfaces) and of its camera paths stage,
-    and the camera segments per pass (beamviz/camera_paths.py)."""
-    from beamviz.camera_paths import trace_paths
+    the camera segments per pass (beamviz/camera_paths.py), and what a GPU compute pass
+    over those segments would cost instead (`segment_pairs`, every segment against every
+    beam, on this machine's GL driver)."""
+    from beamviz.camera_paths import joined, trace_paths
+    from beamviz.gpu.context import create_headless
+    from beamviz.gpu.shaders import ShaderLibrary
     from beamviz.shoot.rng import STREAM_CAMERA_PATHS, pass_rng
 
+    ctx, shaders = create_headless(), ShaderLibrary()
     lines = [f"{paths} light paths per pass, {width} px wide, CPU backend, "
-             f"mean of {CAMERA_PATH_PASSES} passes after a warm-up pass.", "",
+             f"mean of {CAMERA_PATH_PASSES} passes after a warm-up pass; the compute pass "
+             f"on {ctx.info['GL_RENDERER']}.", "",
              "| scene | pixels | camera segments/pass | primary rays ms/pass | "
-             "camera paths ms/pass |", "|---|---|---|---|---|"]
+             "camera paths ms/pass | compute pass, all segment-beam pairs, ms |",
+             "|---|---|---|---|---|---|"]
     for scene in scenes:
         height = max(1, round(width * scene.film.height / scene.film.width))
         scene = replace(scene, film=replace(scene.film, width=width, height=height),
@@ -354,7 +402,12 @@ def run_camera_paths_bench(scenes: list[Scene], *, width: int, paths: int) -> st
                              frame.grid_depth,
                              pass_rng(prepared.settings.seed, 1, STREAM_CAMERA_PATHS))
         segments = sum(len(level.pixel) for level in levels)
+        beams = shoot_pass(prepared, 1, paths).beams
+        compute_ms = (segment_pairs(ctx, shaders, joined(levels), beams, prepared,
+                                    prepared.settings.radius)[0] if levels else 0.0)
         lines.append(f"| `{Path(scene.source).name}` | {width}×{height} | {segments} | "
-                     f"{ms['primary rays']:.0f} | {ms['camera paths']:.0f} |")
+                     f"{ms['primary rays']:.0f} | {ms['camera paths']:.0f} | "
+                     f"{compute_ms:.0f} ({segments * len(beams) / 1e6:.0f} M pairs) |")
+    ctx.release()
     lines += ["", f"Peak RSS of the run: {peak_rss_mb():.0f} MB."]
     return "\n".join(lines)

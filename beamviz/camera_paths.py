@@ -163,7 +163,7 @@ def path_radiance(prepared: PreparedScene, levels: list[Segments], n_pixels: int
         return out
     media, s = prepared.media, prepared.settings
     # Without grids the segments of every event are evaluated at once (one index per pass).
-    batches = [_joined(levels)] if all(seg.grid_depth is None for seg in levels) else levels
+    batches = [joined(levels)] if all(seg.grid_depth is None for seg in levels) else levels
     widths = relative_widths(beams, s)
     for seg in batches:
         light = bb1d.medium_radiance(seg.origins, seg.directions, seg.walk, beams, media,
@@ -186,7 +186,7 @@ def path_radiance(prepared: PreparedScene, levels: list[Segments], n_pixels: int
     return out
 
 
-def _joined(levels: list[Segments]) -> Segments:
+def joined(levels: list[Segments]) -> Segments:
     """The segments of several events as one set (no grid media)."""
     def cat(get):
         return np.concatenate([get(seg) for seg in levels])

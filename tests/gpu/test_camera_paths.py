@@ -71,3 +71,27 @@ def test_gpu_glass_ball_through_a_thin_lens_matches_the_cpu(gpu_ctx):
     assert_matches(gpu, cpu, min_lit=250)
     pinhole = CpuBackend(prepared).render_pass(*args, **{**kwargs, "camera": prepared.camera})
     assert np.abs(pinhole - cpu).max() > 0.05 * cpu.max()  # the lens changes the view
+
+
+def test_the_benchmarks_compute_pass_evaluates_the_cpu_estimate(gpu_ctx):
+    """`bench --camera-paths` times a brute-force compute pass as the other way to give the
+    GPU its secondary segments; where its simplifications hold (one convex grey medium that
+    holds every segment's start, fixed widths) it must give the CPU's Beam×Beam 1D of the
+    same segments, or the time it reports would be the time of something else."""
+    from beamviz.bench import segment_pairs
+    from beamviz.camera_paths import joined, trace_paths
+    from beamviz.camera_trace import trace_camera
+    from beamviz.estimators import bb1d
+    from beamviz.gpu.shaders import ShaderLibrary
+
+    prepared = prepare(mirror_scene(**{"medium.0.sigma_s": [0.12, 0.12, 0.12],
+                                       "render.beams_per_pass": 3000}))
+    frame = trace_camera(prepared, (0.0, 0.0), shade_surfaces=False)
+    segments = joined(trace_paths(prepared, prepared.camera.position, frame.directions,
+                                  frame.walk, None, np.random.default_rng(1)))
+    beams = shoot_for_pass(prepared, 1, needs_points=False).beams
+    radius = 0.05
+    cpu = bb1d.medium_radiance(segments.origins, segments.directions, segments.walk, beams,
+                               prepared.media, radius, "box", None, parallel_radius=None)
+    _, gpu = segment_pairs(gpu_ctx, ShaderLibrary(), segments, beams, prepared, radius)
+    assert_matches(gpu.astype(float)[:, None, :], cpu[:, None, :], min_lit=100)
