@@ -282,3 +282,36 @@ def test_snells_window_and_total_internal_reflection_under_water():
     share = refracted[zenith].sum() / (trials * zenith.sum())
     expected = 1.0 - (0.33 / 2.33) ** 2
     assert abs(share - expected) < 4 * np.sqrt(expected * (1 - expected) / (trials * zenith.sum()))
+
+
+def _absorbing_mirror_room(folder, medium_type: str, sigma_a: float):
+    """An absorbing medium (no scattering) filling the box, a mirror 2 m ahead of the
+    camera and a lit diffuse wall behind it, which the camera sees only in the mirror."""
+    data = with_changes({**FOG_BOX, "shape": [MIRROR, {
+        "type": "quad", "center": [0.0, 0.0, 3.5], "normal": [0.0, 0.0, -1.0],
+        "size": [6.0, 6.0], "material": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}}]},
+        **{"medium.0.sigma_s": [0.0, 0.0, 0.0], "medium.0.sigma_a": [sigma_a] * 3,
+           "camera.position": [0.0, 0.0, 3.0], "light.0.position": [0.3, 0.2, 1.0]})
+    if medium_type == "grid":
+        np.save(folder / "ones.npy", np.ones((5, 6, 7), np.float32))
+        data["medium"][0].update(type="grid", file="ones.npy")
+    from beamviz.scene.load import scene_from_dict
+
+    return prepare(scene_from_dict(data, base_dir=folder))
+
+
+def test_camera_paths_through_a_grid_medium_see_what_the_homogeneous_one_does(tmp_path):
+    """A grid of constant density 1 is the homogeneous medium of the same coefficients: the
+    wall seen in the mirror through absorbing smoke (the transmittance of both legs of the
+    camera path and of the light's shadow rays, ray-marched through the grid) must come out
+    as in the homogeneous medium, where it is exact."""
+    empty = BeamBatch.empty()
+    images = {kind: CpuBackend(p := _absorbing_mirror_room(tmp_path, kind, 0.3)).render_pass(
+        empty, 0.05, (0.0, 0.0), pass_index=2) for kind in ("homogeneous", "grid")}
+    assert plan_for(p).camera_paths.on and p.media.heterogeneous.any()
+    seen = images["homogeneous"].sum(axis=2) > 0
+    assert seen.sum() > 30  # the wall in the mirror
+    np.testing.assert_allclose(images["grid"], images["homogeneous"], rtol=1e-6, atol=0)
+    clear = CpuBackend(_absorbing_mirror_room(tmp_path, "homogeneous", 0.0)).render_pass(
+        empty, 0.05, (0.0, 0.0), pass_index=2)
+    assert np.all(clear[seen] > 1.5 * images["homogeneous"][seen])  # the smoke does absorb
