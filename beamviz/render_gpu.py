@@ -103,7 +103,9 @@ class GpuBackend:
         self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \
             else None
         kernel = prepared.settings.kernel
-        self.beam_pass = BeamSplatPass(self.ctx, self.shaders, kernel=kernel, grid=self.grid) \
+        self.beam_pass = BeamSplatPass(
+            self.ctx, self.shaders, kernel=kernel, grid=self.grid,
+            adaptive_widths=prepared.settings.beam_width == "adaptive") \
             if estimator == "bb1d" else None
         self.point_pass = PointSplatPass(self.ctx, self.shaders, kernel=kernel) \
             if estimator == "bp2d" else None
@@ -263,9 +265,11 @@ class GpuBackend:
         new α or photons per pass: `prepare(reuse=)`), keeping every GL resource: programs,
         buffers, shadow maps, grid textures. False, and nothing changed, where one of them
         depends on what changed (the film size, see also `SurfacePass.adopt`): then build a
-        new backend. Either way the passes equal those of a backend built for `prepared`."""
+        new backend (the kernel and the beam widths choose the beam program too). Either way
+        the passes equal those of a backend built for `prepared`."""
         if (prepared.engine is not self.prepared.engine
                 or prepared.settings.kernel != self.prepared.settings.kernel
+                or prepared.settings.beam_width != self.prepared.settings.beam_width
                 or not self.surface_pass.adopt(prepared)):
             return False
         self.prepared = prepared

@@ -30,7 +30,8 @@
 //              u_radius (w0 + (w1 - w0) v / length), as beamviz/estimators/bb1d.py. The
 //              billboard is built for the larger end, which bounds the radius on the segment,
 //              so its coverage stays conservative; near-parallel discs are u_parallel_radius
-//              times the mean width.
+//              times the mean width. The billboard's fragments read the widths only in the
+//              ADAPTIVE_WIDTHS variant: fixed widths compile without that work.
 // Defines: COVER, which draw this program is (COVER_BILLBOARD, the default, or
 // COVER_NEAR_PARALLEL; one program per draw, because llvmpipe runs both sides of every branch
 // for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
@@ -322,7 +323,11 @@ void main() {
     }
     {
         float c = dot(w_c, v_m);
+#ifdef ADAPTIVE_WIDTHS
         float widest = u_radius * max(v_width.x, v_width.y);
+#else
+        float widest = u_radius;  // fixed widths: w0 = w1 = 1
+#endif
         if (c * c >= widest * widest * sin2) {
             discard;
         }
@@ -332,11 +337,15 @@ void main() {
         if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
             discard;
         }
-        // The radius at the blur point (exactly u_radius for fixed widths, w0 = w1 = 1).
+#ifdef ADAPTIVE_WIDTHS
+        // The radius at the blur point, within the widest tested above.
         float radius = u_radius * (v_width.x + (v_width.y - v_width.x) * (v_closest / v_length));
         if (c * c >= radius * radius * sin2) {
             discard;
         }
+#else
+        float radius = u_radius;
+#endif
         float sin_theta = sqrt(sin2);
         float u = abs(c) / sin_theta;
 #ifdef KERNEL_EPANECHNIKOV

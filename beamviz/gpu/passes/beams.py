@@ -52,11 +52,13 @@ class BeamSplatPass(SplatPass):
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
                  plain_fill: bool = False, fill_only: bool = False,
-                 grid: GridTextures | None = None) -> None:
+                 grid: GridTextures | None = None, adaptive_widths: bool = False) -> None:
         """`plain_fill` draws the reference quads (the 1 px guard band the pass had before)
         with a constant fragment (their fill-rate bound); `fill_only` draws the pass's own
         quads with it (so a sample query counts the fragments the pass shades); `grid`
-        compiles the grid-medium variant (density and deep shadow map reads)."""
+        compiles the grid-medium variant (density and deep shadow map reads);
+        `adaptive_widths` the variant whose fragments read each beam's widths (fixed widths
+        skip that work)."""
         self.ctx = ctx
         self.grid = grid
         defines: dict = {**COVER_DEFINES, **attribute_locations(BEAM_INSTANCE_DTYPE)}
@@ -68,6 +70,8 @@ class BeamSplatPass(SplatPass):
             defines["PLAIN_FILL"] = None
         if fill_only:
             defines["FILL_ONLY"] = None
+        if adaptive_widths:
+            defines["ADAPTIVE_WIDTHS"] = None
         self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
                                                 {**defines, "COVER": cover})
                          for cover in COVERS}
