@@ -28,8 +28,8 @@ import numpy as np
 from beamviz.checkpoint import AheadRange
 from beamviz.errors import BeamvizInputError
 from beamviz.plan import plan_for
-from beamviz.progressive import RunningAverage, radius_at
-from beamviz.render import SURFACE_DIMENSION, Counters, Renderer, make_backend
+from beamviz.progressive import RunningAverage
+from beamviz.render import Counters, Renderer, make_backend, surface_radius_at
 from beamviz.scene import model as m
 from beamviz.scene.prepare import PreparedScene, prepare
 
@@ -219,9 +219,7 @@ class ClusterRender:
                                      "tried; see the lines above)")
 
     def surface_radius(self, pass_index: int) -> float:
-        s = self.prepared.settings
-        return radius_at(pass_index, self.prepared.surface_radius, s.surface_alpha,
-                         SURFACE_DIMENSION)
+        return surface_radius_at(self.prepared, pass_index)
 
     @property
     def image(self) -> np.ndarray:

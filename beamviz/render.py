@@ -68,6 +68,12 @@ def make_backend(prepared: PreparedScene, backend: str, estimator: str = "bb1d")
     return GpuBackend(prepared, estimator=estimator)
 
 
+def surface_radius_at(prepared: PreparedScene, pass_index: int) -> float:
+    """The surface photons' kernel radius of pass i: r_{i+1}² = r_i² (i+α)/(i+1)."""
+    return radius_at(pass_index, prepared.surface_radius, prepared.settings.surface_alpha,
+                     SURFACE_DIMENSION)
+
+
 def pass_jitter(prepared: PreparedScene, pass_index: int) -> tuple[float, float]:
     """Sub-pixel offset of pass i, in pixels in [-0.5, 0.5); zero when jitter is off."""
     if not prepared.settings.jitter:
@@ -143,10 +149,7 @@ class Renderer:
         return radius_at(pass_index, s.radius, s.alpha, self.backend.blur_dimension)
 
     def surface_radius(self, pass_index: int) -> float:
-        """The surface photons' kernel radius of pass i: r_{i+1}² = r_i² (i+α)/(i+1)."""
-        s = self.prepared.settings
-        return radius_at(pass_index, self.prepared.surface_radius, s.surface_alpha,
-                         SURFACE_DIMENSION)
+        return surface_radius_at(self.prepared, pass_index)
 
     def run_pass(self, pass_index: int) -> np.ndarray:
         """Shoot, evaluate and accumulate pass `pass_index` (numbered from 1)."""

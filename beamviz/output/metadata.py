@@ -9,6 +9,7 @@ import hashlib
 import json
 from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from beamviz import __version__
 from beamviz.scene import model as m
@@ -21,11 +22,26 @@ def scene_sha256(source: str) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "none"
 
 
+def camera_record(camera: m.Camera) -> dict[str, Any]:
+    """The camera as JSON types, as the EXR header and the viewer's saved views record it."""
+    return {"position": list(camera.position), "look_at": list(camera.look_at),
+            "up": list(camera.up), "fov": camera.fov, "lens_radius": camera.lens_radius,
+            "focus_distance": camera.focus_distance}
+
+
+def camera_from_record(record: dict[str, Any]) -> m.Camera:
+    """The camera `camera_record` wrote (a record without the lens keys is a pinhole).
+    Raises KeyError, TypeError or ValueError on a malformed record."""
+    return m.Camera(position=tuple(record["position"]), look_at=tuple(record["look_at"]),
+                    up=tuple(record["up"]), fov=float(record["fov"]),
+                    lens_radius=float(record.get("lens_radius", 0.0)),
+                    focus_distance=record.get("focus_distance"))
+
+
 def image_metadata(prepared: PreparedScene, *, passes: int, backend: str, estimator: str,
                    complete: bool = True) -> dict[str, str | int | float]:
     """The header attributes of an image of `prepared` holding `passes` passes."""
     scene, settings = prepared.scene, prepared.settings
-    camera = scene.camera
     source = Path(scene.source)
     meta: dict[str, str | int | float] = {
         # An absolute path, so that `render --from` finds the file from any folder.
@@ -34,10 +50,7 @@ def image_metadata(prepared: PreparedScene, *, passes: int, backend: str, estima
         "version": __version__, "passes": passes, "backend": backend, "estimator": estimator,
         "complete": "yes" if complete else "no",
         "film": f"{scene.film.width}x{scene.film.height}",
-        "camera": json.dumps({"position": list(camera.position),
-                              "look_at": list(camera.look_at), "up": list(camera.up),
-                              "fov": camera.fov, "lens_radius": camera.lens_radius,
-                              "focus_distance": camera.focus_distance}),
+        "camera": json.dumps(camera_record(scene.camera)),
         # The surface photons' pass-1 radius as used (the authored one, or the derived one).
         "surface_radius": prepared.surface_radius,
     }

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from beamviz.errors import BeamvizInputError
-from beamviz.output.metadata import scene_sha256
+from beamviz.output.metadata import camera_from_record, scene_sha256
 from beamviz.scene import model as m
 from beamviz.scene import schema
 from beamviz.scene.load import render_settings
@@ -137,10 +137,7 @@ def _from_view(path: Path) -> ImageRecord:
 
 def _camera(path: Path, cam: dict[str, Any]) -> m.Camera:
     try:
-        return m.Camera(position=tuple(cam["position"]), look_at=tuple(cam["look_at"]),
-                        up=tuple(cam["up"]), fov=float(cam["fov"]),
-                        lens_radius=float(cam.get("lens_radius", 0.0)),
-                        focus_distance=cam.get("focus_distance"))
+        return camera_from_record(cam)
     except (KeyError, TypeError, ValueError) as err:
         raise BeamvizInputError(f"{FLAG} {path}: camera record unreadable ({err})") from None
 

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from beamviz.output.metadata import camera_from_record, camera_record
 from beamviz.scene import model as m
 from beamviz.scene.load import MAX_FILM_SIZE, render_settings
 from beamviz.viewer.camera_control import ViewCamera
@@ -492,25 +493,17 @@ class ViewerController:
 
 def view_of(scene: m.Scene) -> dict[str, Any]:
     """What of `scene` a view changes -- camera, film, render settings -- as JSON types."""
-    cam, r = scene.camera, scene.render
-    return {
-        "camera": {"position": list(cam.position), "look_at": list(cam.look_at),
-                   "up": list(cam.up), "fov": cam.fov, "lens_radius": cam.lens_radius,
-                   "focus_distance": cam.focus_distance},
-        "film": {"width": scene.film.width, "height": scene.film.height},
-        # Every render setting but the pass count (the view records the passes it holds).
-        "render": {f.name: getattr(r, f.name) for f in fields(r) if f.name != "passes"},
-    }
+    render = scene.render.to_dict()
+    del render["passes"]  # the view records the passes it holds
+    return {"camera": camera_record(scene.camera),
+            "film": {"width": scene.film.width, "height": scene.film.height},
+            "render": render}
 
 
 def scene_with_view(scene: m.Scene, view: dict[str, Any]) -> m.Scene:
     """Apply a `snapshot()` (or a save's JSON sidecar) to `scene`: the camera, film and
     render settings the viewer showed, so a headless render can reproduce its image."""
-    cam = view["camera"]
-    camera = m.Camera(position=tuple(cam["position"]), look_at=tuple(cam["look_at"]),
-                      up=tuple(cam["up"]), fov=cam["fov"],
-                      lens_radius=cam.get("lens_radius", 0.0),
-                      focus_distance=cam.get("focus_distance"))
+    camera = camera_from_record(view["camera"])
     film = m.Film(**view["film"])
     render = render_settings(view["render"], base=scene.render, source="view")
     return replace(scene, camera=camera, film=film, render=render)
