@@ -101,7 +101,8 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
     rows = []
     try:
         frame = trace_camera(prepared, (0.0, 0.0))
-        backend.camera_textures.upload(frame.walk, prepared.media.sigma_t)
+        backend.camera_textures.upload(frame.walk, prepared.media.sigma_t_uniform,
+                                       interval=backend.reads_camera_interval)
         for paths in path_counts:
             beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
             instances = pack_beams(beams, cam.position, prepared.media,

@@ -38,6 +38,7 @@ from beamviz.estimators import registry
 from beamviz.gpu.context import create_headless
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.layouts import pack_beams, pack_points, pack_surface_photons
+from beamviz.gpu.medium_regions import single_interval_sigma_t
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.gpu.passes.camera_media import CameraMediaPass
 from beamviz.gpu.passes.points import PointSplatPass
@@ -103,19 +104,24 @@ class GpuBackend:
         self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \
             else None
         kernel = prepared.settings.kernel
+        self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
+        self.surface_pass.grid = self.grid
+        # One interval of one σt per pixel ray: the beam fragments read a single texel for
+        # the camera leg (gpu/medium_regions.py). `adopt` keeps the regions, so this holds.
+        interval = (single_interval_sigma_t(self.surface_pass.regions)
+                    if self.surface_pass.supported and estimator == "bb1d" else None)
         self.beam_pass = BeamSplatPass(
             self.ctx, self.shaders, kernel=kernel, grid=self.grid,
-            adaptive_widths=prepared.settings.beam_width == "adaptive") \
-            if estimator == "bb1d" else None
+            adaptive_widths=prepared.settings.beam_width == "adaptive",
+            interval_sigma_t=interval) if estimator == "bb1d" else None
         self.point_pass = PointSplatPass(self.ctx, self.shaders, kernel=kernel) \
             if estimator == "bp2d" else None
         self.splat_pass = self.beam_pass or self.point_pass
         self.shadow_maps_built = 0
-        self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
-        self.surface_pass.grid = self.grid
         # Where the GPU shades the surfaces it also finds the camera rays' medium boundaries,
         # so no pixel ray is walked on the CPU (gpu/passes/camera_media).
-        self.camera_media = (CameraMediaPass(self.ctx, self.shaders, prepared)
+        self.camera_media = (CameraMediaPass(self.ctx, self.shaders, prepared,
+                                             interval=interval is not None)
                              if self.surface_pass.supported and gpu_camera else None)
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
@@ -123,6 +129,12 @@ class GpuBackend:
         self.surface_photon_pass: SurfacePhotonPass | None = None  # made on first use
         self._ahead: dict[tuple, tuple] = {}  # (id(batch), eye) -> (batch, records)
         self._ahead_lock = threading.Lock()
+
+    @property
+    def reads_camera_interval(self) -> bool:
+        """Whether the beam pass reads each pixel's `CameraTextures.interval` instead of the
+        optical-depth layers (so a CPU walk must upload it)."""
+        return self.beam_pass is not None and self.beam_pass.interval_sigma_t is not None
 
     def render_pass(self, beams: BeamBatch, radius: float, jitter: tuple[float, float],
                     points: PointBatch | None = None, pass_index: int = 1,
@@ -147,7 +159,8 @@ class GpuBackend:
                                  shadow_offset=shadow_offset, march_grids=False)
             self.camera_textures.upload(
                 frame.walk, p.media.sigma_t_uniform,
-                p.media.scatters if self.point_pass is not None else None)
+                p.media.scatters if self.point_pass is not None else None,
+                interval=self.reads_camera_interval)
         t1 = clock()
         if self.grid is not None:
             self.grid.upload(self.build_shadow_map(pass_index, radius, cam))

@@ -190,6 +190,25 @@ def regions_seen_from(
     return tuple(regions), None
 
 
+def single_interval_sigma_t(regions: tuple[MediumRegion, ...]) -> np.ndarray | None:
+    """σt (3,) inside the one region the camera rays can meet, where every pixel ray's optical
+    depth is then σt times its length inside that region: None where that does not hold.
+
+    `regions` are `regions_seen_from`'s, for the camera. It holds for one region of σt ≥ 0
+    (σt inside minus outside): boxes and polytopes are convex, so a ray crosses the region
+    in one interval at most; and the outside is vacuum wherever a camera ray goes, since a
+    medium outside it would need a boundary of its own, which would be a second region or an
+    opaque one the camera is outside of (and so never crossed by a camera ray). The beam
+    pass then reads one texel per pixel instead of the optical-depth layers (passes/
+    beams.glsl CAMERA_INTERVAL; BENCHMARKS.md "Camera optical depth in the beam
+    fragment"). With no region at all (no homogeneous medium, or only grids) it is zero."""
+    if not regions:
+        return np.zeros(3)
+    if len(regions) != 1 or np.any(regions[0].sigma_t < 0):
+        return None
+    return np.asarray(regions[0].sigma_t, float)
+
+
 def _inside_box(lo: np.ndarray, hi: np.ndarray, point: np.ndarray) -> bool:
     return bool(np.all((point > lo) & (point < hi)))
 

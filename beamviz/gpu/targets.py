@@ -4,7 +4,9 @@
 running sum lives on the CPU, so thousands of passes lose no low bits). `CameraTextures`
 holds what the beam fragments need from the camera rays: the distance to the first visible
 surface and the optical depth at each medium boundary along the ray, and, for the
-point-data estimate, which of the ray's intervals lie in a scattering medium.
+point-data estimate, which of the ray's intervals lie in a scattering medium. Where every
+pixel ray meets at most one interval of nonzero σt (`single_interval_sigma_t`), the beam
+pass reads instead one texel per pixel: the surface distance and that interval.
 """
 
 from __future__ import annotations
@@ -53,7 +55,8 @@ class PassTarget:
 
 class CameraTextures:
     """Surface distance (R32F) and optical-depth layers (RGBA32F array) of the pixel rays,
-    and optionally their scattering flags (R32F array, one layer per interval)."""
+    optionally their scattering flags (R32F array, one layer per interval), and optionally
+    `interval` (RGBA32F: s, t_in, t_out, 0 per pixel; `camera_interval`)."""
 
     def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
         self.ctx = ctx
@@ -62,17 +65,24 @@ class CameraTextures:
         self.surface_distance.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.depth_layers: moderngl.TextureArray | None = None
         self.scatter_layers: moderngl.TextureArray | None = None
+        self.interval: moderngl.Texture | None = None
         self.layers = 0
 
     def upload(self, walk: Walk, sigma_t: np.ndarray,
-               scatters: np.ndarray | None = None) -> None:
+               scatters: np.ndarray | None = None, *, interval: bool = False) -> None:
         """Upload this pass's camera walk; σt (M, 3) per medium. With `scatters` ((M,) bool:
         the medium scatters, `MediaTable.scatters`) also the scattering flag of every
         interval, layer k = 1 where t_k ≤ t < t_(k+1) lies in a scattering medium (read by
-        common/camera_depth.glsl `camera_scatters`)."""
+        common/camera_depth.glsl `camera_scatters`); with `interval` also the texel of
+        `camera_interval`."""
         width, height = self.size
-        distance = np.minimum(walk.end_t, FAR).reshape(height, width).astype(np.float32)
-        self.surface_distance.write(to_gl_rows(distance).tobytes())
+        distance = np.minimum(walk.end_t, FAR)
+        self.surface_distance.write(
+            to_gl_rows(distance.reshape(height, width).astype(np.float32)).tobytes())
+        if interval:
+            self.allocate_interval()
+            self.interval.write(to_gl_rows(camera_interval(walk, sigma_t, distance).reshape(
+                height, width, 4).astype(np.float32)).tobytes())
         # Only as many boundary layers as some pixel of this pass actually uses.
         used = np.flatnonzero(np.any(np.diff(walk.boundary_t, axis=1) > 0, axis=0))
         layers = int(used.max()) + 2 if len(used) else 1
@@ -93,6 +103,13 @@ class CameraTextures:
         (beamviz.gpu.passes.camera_media) instead of uploaded from a CPU walk."""
         self._ensure_depth_layers(layers)
         self._ensure_scatter_layers(layers)
+
+    def allocate_interval(self) -> None:
+        """The per-pixel interval texture (written by `upload` or on the GPU)."""
+        if self.interval is None:
+            width, height = self.size
+            self.interval = self.ctx.texture((width, height), 4, dtype="f4")
+            self.interval.filter = (moderngl.NEAREST, moderngl.NEAREST)
 
     def _ensure_depth_layers(self, layers: int) -> None:
         if self.depth_layers is None or self.layers != layers:
@@ -132,6 +149,24 @@ class CameraTextures:
 
     def release(self) -> None:
         self.surface_distance.release()
-        for layers in (self.depth_layers, self.scatter_layers):
-            if layers is not None:
-                layers.release()
+        for texture in (self.depth_layers, self.scatter_layers, self.interval):
+            if texture is not None:
+                texture.release()
+
+
+def camera_interval(walk: Walk, sigma_t: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """(N, 4) per ray: (s, t_in, t_out, 0), its first run of intervals of nonzero σt ((M, 3)
+    per medium) before the surface distance s, as passes/camera_layers.glsl writes it with
+    CAMERA_INTERVAL; t_in = t_out = 0 where the ray has none."""
+    table = np.concatenate([np.any(np.asarray(sigma_t) != 0, axis=1), [False]])  # -1: vacuum
+    dense = table[walk.medium]
+    first = np.argmax(dense, axis=1)
+    rows = np.arange(len(first))
+    found = dense[rows, first]
+    after_run = ~dense & (np.arange(dense.shape[1])[None] > first[:, None])
+    stop = np.where(after_run.any(axis=1), np.argmax(after_run, axis=1), dense.shape[1])
+    out = np.zeros((len(first), 4))
+    out[:, 0] = distance
+    out[found, 1] = walk.boundary_t[rows, first][found]
+    out[found, 2] = np.minimum(walk.boundary_t[rows, stop][found], distance[found])
+    return out

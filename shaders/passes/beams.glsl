@@ -36,7 +36,12 @@
 // COVER_NEAR_PARALLEL; one program per draw, because llvmpipe runs both sides of every branch
 // for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
 // KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
-// density texture and the deep shadow map are read only then); PLAIN_FILL replaces the
+// density texture and the deep shadow map are read only then); CAMERA_INTERVAL when every
+// pixel ray meets at most one interval of nonzero sigma_t, the same sigma_t everywhere
+// (gpu/medium_regions.py single_interval_sigma_t): each fragment then reads one texel,
+// (s, t_in, t_out, 0), instead of the surface distance and the optical-depth layers (on
+// llvmpipe every fetch after the first costs about half the plain fill: BENCHMARKS.md
+// "Camera optical depth in the beam fragment"); PLAIN_FILL replaces the
 // estimator by a constant write on the reference quads (the 1 px guard band of before), so a
 // benchmark can measure their bare fill cost; FILL_ONLY writes the constant on the pass's
 // own quads, so a benchmark can count the fragments the pass shades.
@@ -176,7 +181,12 @@ uniform float u_parallel_radius;
 uniform vec3 u_ray_base;
 uniform vec3 u_ray_dx;
 uniform vec3 u_ray_dy;
+#ifdef CAMERA_INTERVAL
+uniform sampler2D u_camera_interval;    // (s, t_in, t_out, 0) of each pixel ray
+uniform vec3 u_interval_sigma_t;        // sigma_t on [t_in, t_out]; zero elsewhere
+#else
 uniform sampler2D u_surface_distance;   // r: distance along the pixel ray to the surface
+#endif
 
 flat in vec3 v_dir;
 flat in float v_length;
@@ -203,10 +213,24 @@ vec2 image_position() {
     return vec2(gl_FragCoord.x + u_jitter.x, u_size.y - gl_FragCoord.y + u_jitter.y) / u_size;
 }
 
+// What a fragment reads of its pixel, in one fetch: x = s, the distance along the pixel ray
+// to the first visible surface; with CAMERA_INTERVAL, (y, z) = (t_in, t_out).
+vec4 camera_pixel(ivec2 texel) {
+#ifdef CAMERA_INTERVAL
+    return texelFetch(u_camera_interval, texel, 0);
+#else
+    return vec4(texelFetch(u_surface_distance, texel, 0).r, 0.0, 0.0, 0.0);
+#endif
+}
+
 // Optical depth of both legs: the camera ray to t (every medium, grids from the deep shadow
-// map) plus the beam to v (zero sigma_t for short beams in grids).
-vec3 leg_optical_depth(ivec2 texel, float t, float v) {
+// map) plus the beam to v (zero sigma_t for short beams in grids); `pixel` is camera_pixel's.
+vec3 leg_optical_depth(ivec2 texel, vec4 pixel, float t, float v) {
+#ifdef CAMERA_INTERVAL
+    vec3 tau = u_interval_sigma_t * (clamp(t, pixel.y, pixel.z) - pixel.y) + v_sigma_t * v;
+#else
     vec3 tau = camera_optical_depth(texel, t) + v_sigma_t * v;
+#endif
 #ifdef GRID_MEDIA
     tau += vec3(grid_optical_depth(image_position(), t));
 #endif
@@ -233,7 +257,8 @@ float density_at(vec3 p) {
 // line (P = -(w_b x m), float64-made), d(z)^2 = sin^2 z^2 - 2 cos (P.w_c) z + |P x w_c|^2 and
 // t(z) = z cos + P.w_c, with no cancellation however small sin^2 is. Returns the radiance
 // without the phase function, or a negative value where the chord is empty.
-vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 texel) {
+vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, vec4 pixel, ivec2 texel) {
+    float s = pixel.x;
     vec3 foot = -cross(v_dir, v_m);
     float pc = dot(foot, w_c);
     vec3 offset = cross(foot, w_c);
@@ -280,15 +305,15 @@ vec3 near_parallel_radiance(vec3 w_c, float sin2, float cos_cb, float s, ivec2 t
         chord = vec3(0.0);
         for (int k = 0; k < 4; ++k) {
             float z = mid + half_span * x[k];
-            vec3 tau = leg_optical_depth(texel, z * cos_cb + pc, z - v_start_axial);
+            vec3 tau = leg_optical_depth(texel, pixel, z * cos_cb + pc, z - v_start_axial);
             chord += w[k] * density_at(foot + z * v_dir) * exp_neg(tau);
         }
         chord *= half_span;
     } else {
         // One medium along the chord: tau is linear, so the integral of exp(-tau) is exact
         // from the two ends, taken from the end where exp(-tau) is largest.
-        vec3 tau0 = leg_optical_depth(texel, z0 * cos_cb + pc, z0 - v_start_axial);
-        vec3 tau1 = leg_optical_depth(texel, z1 * cos_cb + pc, z1 - v_start_axial);
+        vec3 tau0 = leg_optical_depth(texel, pixel, z0 * cos_cb + pc, z0 - v_start_axial);
+        vec3 tau1 = leg_optical_depth(texel, pixel, z1 * cos_cb + pc, z1 - v_start_axial);
         chord = exp_neg(min(tau0, tau1)) * expm1_neg_over(abs(tau1 - tau0) / span, span);
     }
     return v_flux * chord / (PI * sqr(disc_radius));
@@ -312,8 +337,7 @@ void main() {
     if (!(sin2 < PARALLEL_EPS)) {
         discard;  // the billboards' fragment
     }
-    float s = texelFetch(u_surface_distance, texel, 0).r;
-    radiance = near_parallel_radiance(w_c, sin2, cos_cb, s, texel);
+    radiance = near_parallel_radiance(w_c, sin2, cos_cb, camera_pixel(texel), texel);
     if (radiance.x < 0.0) {
         discard;
     }
@@ -333,8 +357,9 @@ void main() {
         }
         float t_closest = -dot(v_m, n) / sin2;          // t_b of docs/theory.md 2.9
         float v_closest = t_closest * cos_cb - v_start_axial;  // v_b
-        float s = texelFetch(u_surface_distance, texel, 0).r;
-        if (!(t_closest > 0.0 && t_closest < s && v_closest > 0.0 && v_closest < v_length)) {
+        vec4 pixel = camera_pixel(texel);
+        if (!(t_closest > 0.0 && t_closest < pixel.x && v_closest > 0.0
+              && v_closest < v_length)) {
             discard;
         }
 #ifdef ADAPTIVE_WIDTHS
@@ -353,7 +378,7 @@ void main() {
 #else
         float kernel = 0.5 / radius;
 #endif
-        vec3 tau = leg_optical_depth(texel, t_closest, v_closest);
+        vec3 tau = leg_optical_depth(texel, pixel, t_closest, v_closest);
         radiance = kernel / sin_theta * v_flux * density_at(v_w0 + v_closest * v_dir)
                    * exp_neg(tau);
     }

@@ -3,6 +3,10 @@
 // reads, as the CPU walk would make them: layer k = (t_k, tau(t_k)), layer 0 = (0, 0), the
 // last one at s and repeated after it; and the scattering flag of each interval
 // [t_k, t_(k+1)).
+// With CAMERA_INTERVAL defined (one convex region of sigma_t in vacuum: gpu/medium_regions.py
+// single_interval_sigma_t) it also writes each pixel's (s, t_in, t_out, 0): the interval of
+// the ray before s where sigma_t is not zero (t_in = t_out = 0 where there is none), which is
+// all the beam pass reads then.
 // Defines: MAX_CROSSINGS, LAYERS (= MAX_CROSSINGS + 2), the bindings of camera_crossings.
 
 #include "passes/camera_crossings.glsl"
@@ -17,6 +21,9 @@ uniform float u_camera_scatters;      // 1 if that medium scatters
 uniform sampler2D u_surface_distance; // distance to the first visible surface (FAR: none)
 layout(rgba32f, binding = 0) uniform writeonly image2DArray u_depth_layers;
 layout(r32f, binding = 1) uniform writeonly image2DArray u_scatter_layers;
+#ifdef CAMERA_INTERVAL
+layout(rgba32f, binding = 2) uniform writeonly image2D u_camera_interval;
+#endif
 
 void main() {
     ivec2 texel = ivec2(gl_GlobalInvocationID.xy);
@@ -47,6 +54,11 @@ void main() {
     float t_prev = 0.0;
     int layer = 0;
     imageStore(u_depth_layers, ivec3(texel, 0), vec4(0.0));
+#ifdef CAMERA_INTERVAL
+    bool inside = any(notEqual(sigma, vec3(0.0)));
+    bool entered = inside;
+    vec2 interval = vec2(0.0, inside ? s : 0.0);
+#endif
     for (int i = 0; i < n && list[i].x < s; ++i) {
         imageStore(u_scatter_layers, ivec3(texel, layer), vec4(scatters > 0.5 ? 1.0 : 0.0));
         tau += sigma * (list[i].x - t_prev);
@@ -55,7 +67,20 @@ void main() {
         scatters += scatter_list[i];
         ++layer;
         imageStore(u_depth_layers, ivec3(texel, layer), vec4(t_prev, tau));
+#ifdef CAMERA_INTERVAL
+        bool now_inside = any(notEqual(sigma, vec3(0.0)));
+        if (now_inside && !entered) {
+            interval = vec2(t_prev, s);
+            entered = true;
+        } else if (inside && !now_inside) {
+            interval.y = t_prev;
+        }
+        inside = now_inside;
+#endif
     }
+#ifdef CAMERA_INTERVAL
+    imageStore(u_camera_interval, texel, vec4(s, interval, 0.0));
+#endif
     imageStore(u_scatter_layers, ivec3(texel, layer), vec4(scatters > 0.5 ? 1.0 : 0.0));
     tau += sigma * (s - t_prev);
     ++layer;

@@ -18,13 +18,16 @@ import numpy as np
 import pytest
 
 from beamviz.camera_trace import trace_camera
+from beamviz.gpu.medium_regions import medium_regions, single_interval_sigma_t
 from beamviz.gpu.passes.camera_media import CameraMediaPass
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
-from beamviz.gpu.targets import CameraTextures, to_gl_rows
-from beamviz.render import pass_camera
+from beamviz.gpu.targets import CameraTextures, camera_interval, to_gl_rows
+from beamviz.render import pass_camera, shoot_for_pass
+from beamviz.render_gpu import GpuBackend
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
+from beamviz.tracing import FAR
 from tests.scenes import FOG_BOX, with_changes
 from tests.unit.test_medium_boundaries import SCENE as TOUCHING_BOXES
 
@@ -133,3 +136,94 @@ def test_gpu_camera_media_match_the_cpu_walk(gpu_ctx, case):
     crossing = np.count_nonzero(np.diff(walk.boundary_t, axis=1) > 0, axis=1) > 1
     assert crossing.sum() >= 0.2 * len(end), "the case crosses too few boundaries"
     assert bad.mean() <= MAX_DIFFERENT, f"{bad.sum()} of {len(bad)} pixels differ"
+
+
+def _fog_sphere():
+    """Fog bounded by an invisible sphere (a polytope region), seen from outside."""
+    data = with_changes(FOG_BOX, **{"film.width": 48, "film.height": 32,
+                                    "medium.0.box": ...})
+    data["shape"] = [{"type": "sphere", "center": [0.0, 0.0, 0.0], "radius": 1.2,
+                      "interior": "fog", "material": {"type": "null"}}]
+    return scene_from_dict(data)
+
+
+INTERVAL_CASES = {**{name: CASES[name] for name in CASES if name != "touching boxes"},
+                  "fog bounded by a sphere": _fog_sphere}
+
+
+def _gpu_interval(ctx, prepared, camera, jitter):
+    shaders = ShaderLibrary()
+    surfaces = SurfacePass(ctx, shaders, prepared)
+    media = CameraMediaPass(ctx, shaders, prepared, interval=True)
+    textures = CameraTextures(ctx, camera.width, camera.height)
+    try:
+        extent = max(prepared.extent, 1e-6)
+        surfaces.draw_visibility(camera, jitter, 1e-4 * extent, 1e4 * extent)
+        media.execute(camera, jitter, surfaces.distance, textures, 1e-4 * extent,
+                      1e4 * extent)
+        texel = np.frombuffer(textures.interval.read(), np.float32)
+        return to_gl_rows(texel.reshape(camera.height, camera.width, 4)).reshape(-1, 4)
+    finally:
+        for resource in (textures, media, surfaces):
+            resource.release()
+
+
+def test_one_interval_needs_one_convex_region_in_vacuum():
+    assert single_interval_sigma_t(medium_regions(prepare(_touching_boxes()))[0]) is None
+    sphere = single_interval_sigma_t(medium_regions(prepare(_fog_sphere()))[0])
+    np.testing.assert_allclose(sphere, [0.5, 0.5, 0.5])
+    # The ocean's water box is a dielectric the camera is outside of: only the air's haze.
+    ocean = prepare(load_scene(ROOT / "scenes" / "ocean.toml"))
+    np.testing.assert_array_equal(single_interval_sigma_t(medium_regions(ocean)[0]),
+                                  ocean.media.sigma_t[ocean.media.names.index("haze")])
+    clear = with_changes(FOG_BOX, **{"medium": ...})
+    assert not single_interval_sigma_t(medium_regions(prepare(scene_from_dict(clear)))[0]).any()
+
+
+@pytest.mark.parametrize("case", list(INTERVAL_CASES))
+def test_gpu_camera_interval_gives_the_cpu_walks_optical_depth(gpu_ctx, case):
+    """The one texel the beam pass reads with CAMERA_INTERVAL, (s, t_in, t_out), gives each
+    pixel ray's optical depth σt (clamp(t, t_in, t_out) - t_in) as the CPU walk does, and
+    the CPU's own texel (`camera_interval`, uploaded where the CPU walks the rays) agrees."""
+    prepared = prepare(INTERVAL_CASES[case]())
+    sigma = single_interval_sigma_t(medium_regions(prepared)[0])
+    assert sigma is not None and sigma.any()
+    camera = pass_camera(prepared, 3)
+    jitter = (0.21, -0.34)
+    texel = _gpu_interval(gpu_ctx, prepared, camera, jitter).astype(float)
+    walk = trace_camera(prepared, jitter, shade_surfaces=False, camera=camera,
+                        march_grids=False).walk
+    cpu_texel = camera_interval(walk, prepared.media.sigma_t_uniform,
+                                np.minimum(walk.end_t, FAR))
+    end = np.minimum(np.minimum(walk.end_t, texel[:, 0]), 1e3)
+    scale = np.maximum(walk.optical_depth(prepared.media.sigma_t_uniform, end).max(axis=1),
+                       1e-6)
+    bad = np.zeros(len(end), bool)
+    for fraction in FRACTIONS:
+        t = fraction * end
+        expected = walk.optical_depth(prepared.media.sigma_t_uniform, t)
+        for got in (texel, cpu_texel):
+            tau = sigma * (np.clip(t, got[:, 1], got[:, 2]) - got[:, 1])[:, None]
+            bad |= np.abs(tau - expected).max(axis=1) > TOLERANCE * scale
+    assert np.mean(cpu_texel[:, 2] > cpu_texel[:, 1]) >= 0.2, "too few rays meet the medium"
+    assert bad.mean() <= MAX_DIFFERENT, f"{bad.sum()} of {len(bad)} pixels differ"
+
+
+@pytest.mark.parametrize("case", ["fog filling a sphere", "touching boxes"])
+def test_a_pass_from_the_cpu_walk_renders_what_the_gpu_media_render(gpu_ctx, case):
+    """The beam pass reads the interval texel (or, for touching boxes, the layers) the same
+    whether the CPU walk uploaded it or the GPU found it."""
+    prepared = prepare(CASES[case]())
+    shot = shoot_for_pass(prepared, 2, needs_points=False)
+    images = []
+    for gpu_camera in (True, False):
+        backend = GpuBackend(prepared, gpu_ctx, gpu_camera=gpu_camera)
+        try:
+            assert backend.reads_camera_interval == (case != "touching boxes")
+            images.append(backend.render_pass(shot.beams, 0.05, (0.21, -0.34), pass_index=2))
+        finally:
+            backend.close()
+    gpu, cpu = images
+    assert gpu.max() > 0
+    differs = np.abs(gpu - cpu).max(axis=2) > 1e-4 * gpu.max()
+    assert differs.mean() <= MAX_DIFFERENT, f"{differs.sum()} pixels differ"

@@ -52,15 +52,19 @@ class BeamSplatPass(SplatPass):
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
                  plain_fill: bool = False, fill_only: bool = False,
-                 grid: GridTextures | None = None, adaptive_widths: bool = False) -> None:
+                 grid: GridTextures | None = None, adaptive_widths: bool = False,
+                 interval_sigma_t: np.ndarray | None = None) -> None:
         """`plain_fill` draws the reference quads (the 1 px guard band the pass had before)
         with a constant fragment (their fill-rate bound); `fill_only` draws the pass's own
         quads with it (so a sample query counts the fragments the pass shades); `grid`
         compiles the grid-medium variant (density and deep shadow map reads);
         `adaptive_widths` the variant whose fragments read each beam's widths (fixed widths
-        skip that work)."""
+        skip that work); `interval_sigma_t` (gpu/medium_regions.py
+        `single_interval_sigma_t`) the variant whose fragments read the camera's optical
+        depth from `CameraTextures.interval` instead of its layers."""
         self.ctx = ctx
         self.grid = grid
+        self.interval_sigma_t = interval_sigma_t
         defines: dict = {**COVER_DEFINES, **attribute_locations(BEAM_INSTANCE_DTYPE)}
         if kernel == "epanechnikov":
             defines["KERNEL_EPANECHNIKOV"] = None
@@ -72,6 +76,8 @@ class BeamSplatPass(SplatPass):
             defines["FILL_ONLY"] = None
         if adaptive_widths:
             defines["ADAPTIVE_WIDTHS"] = None
+        if interval_sigma_t is not None:
+            defines["CAMERA_INTERVAL"] = None
         self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
                                                 {**defines, "COVER": cover})
                          for cover in COVERS}
@@ -85,9 +91,11 @@ class BeamSplatPass(SplatPass):
                 jitter: tuple[float, float], near: float, far: float, *,
                 parallel_radius: float | None = None) -> None:
         """Splat the uploaded beams into `target`, occluded by `surface_distance` (R32F,
-        distance along each pixel ray to the first visible surface); near-parallel pairs
+        distance along each pixel ray to the first visible surface; with `interval_sigma_t`
+        the interval texel of `camera_textures`, which holds it too); near-parallel pairs
         use discs of `parallel_radius` (default `radius`; beamviz.estimators.bb1d)."""
         uniforms: dict[str, object] = {"u_surface_distance": SURFACE_UNIT,
+                                       "u_camera_interval": SURFACE_UNIT,
                                        "u_camera_depth": DEPTH_UNIT,
                                        "u_parallel_radius": max(parallel_radius or radius,
                                                                 radius),
@@ -96,8 +104,12 @@ class BeamSplatPass(SplatPass):
             uniforms.update(self.grid.uniforms(camera.position), u_density=DENSITY_UNIT,
                             u_grid_depth=GRID_DEPTH_UNIT)
             self.grid.bind(DENSITY_UNIT, GRID_DEPTH_UNIT)
-        surface_distance.use(SURFACE_UNIT)
-        camera_textures.bind_depth(DEPTH_UNIT)
+        if self.interval_sigma_t is not None:
+            uniforms["u_interval_sigma_t"] = tuple(self.interval_sigma_t)
+            camera_textures.interval.use(SURFACE_UNIT)
+        else:
+            surface_distance.use(SURFACE_UNIT)
+            camera_textures.bind_depth(DEPTH_UNIT)
         # Billboards (the 1D estimate), then the vanishing-point squares of the near-parallel
         # pairs (passes/beams.glsl COVER_*).
         for cover in COVERS:

@@ -9,7 +9,8 @@ jittered (or lens) camera, each fragment records its crossing, and a compute ste
 each pixel's crossings up to the first visible surface into the layers. Boxes, shapes and
 meshes are all triangles here, so every scene the surface pass supports is covered; only
 the σt of homogeneous media enters (grid media come from the deep shadow map, as on the
-CPU path).
+CPU path). Where the beam pass reads one interval per pixel instead of the layers
+(gpu/medium_regions.py `single_interval_sigma_t`), the compute step also writes that texel.
 """
 
 from __future__ import annotations
@@ -35,8 +36,11 @@ class CameraMediaPass:
     """Owns the boundary triangles' buffers, the per-pixel crossing lists and both programs."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary,
-                 prepared: PreparedScene) -> None:
+                 prepared: PreparedScene, *, interval: bool = False) -> None:
+        """`interval`: also write `CameraTextures.interval` (passes/camera_layers.glsl
+        CAMERA_INTERVAL)."""
         self.ctx = ctx
+        self.interval = interval
         self.prepared = prepared
         cam = prepared.camera
         self.size = (cam.width, cam.height)
@@ -46,7 +50,9 @@ class CameraMediaPass:
                    "NORMAL_LOCATION": NORMAL_LOCATION, "SIGMA_LOCATION": SIGMA_LOCATION,
                    "SCATTER_LOCATION": SCATTER_LOCATION}
         self.raster = shaders.program(ctx, "passes/camera_media.glsl", defines)
-        self.layers_program = shaders.compute(ctx, "passes/camera_layers.glsl", defines)
+        self.layers_program = shaders.compute(
+            ctx, "passes/camera_layers.glsl",
+            {**defines, "CAMERA_INTERVAL": None} if interval else defines)
         surfaces, media = prepared.surfaces, prepared.media
         boundary = surfaces.kind[prepared.triangle_surface] == NULL
         self.triangles = prepared.triangles[boundary]
@@ -95,6 +101,8 @@ class CameraMediaPass:
         start = (prepared.camera_medium if camera is prepared.camera
                  else int(prepared.medium_at(eye[None])[0]))  # a lens point's medium
         textures.allocate_layers(LAYERS)
+        if self.interval:
+            textures.allocate_interval()
         self.counts.clear()
         if self.vao is not None:
             program = self.raster
@@ -125,6 +133,8 @@ class CameraMediaPass:
         self.scatter_changes.bind_to_storage_buffer(SCATTER_BINDING)
         textures.depth_layers.bind_to_image(0, read=False, write=True)
         textures.scatter_layers.bind_to_image(1, read=False, write=True)
+        if self.interval:
+            textures.interval.bind_to_image(2, read=False, write=True)
         compute.run(-(-width // GROUP), -(-height // GROUP))
         self.ctx.memory_barrier()
 
