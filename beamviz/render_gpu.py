@@ -113,7 +113,8 @@ class GpuBackend:
         self.beam_pass = BeamSplatPass(
             self.ctx, self.shaders, kernel=kernel, grid=self.grid,
             adaptive_widths=prepared.settings.beam_width == "adaptive",
-            interval_sigma_t=interval) if estimator == "bb1d" else None
+            interval_sigma_t=interval, grey=bool(prepared.media.grey.all())) \
+            if estimator == "bb1d" else None
         self.point_pass = PointSplatPass(self.ctx, self.shaders, kernel=kernel) \
             if estimator == "bp2d" else None
         self.splat_pass = self.beam_pass or self.point_pass

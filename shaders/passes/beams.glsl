@@ -41,7 +41,8 @@
 // (gpu/medium_regions.py single_interval_sigma_t): each fragment then reads one texel,
 // (s, t_in, t_out, 0), instead of the surface distance and the optical-depth layers (on
 // llvmpipe every fetch after the first costs about half the plain fill: BENCHMARKS.md
-// "Camera optical depth in the beam fragment"); PLAIN_FILL replaces the
+// "Camera optical depth in the beam fragment"); GREY_MEDIA when every medium's sigma_t is the
+// same in all channels (one exponential per fragment instead of three); PLAIN_FILL replaces the
 // estimator by a constant write on the reference quads (the 1 px guard band of before), so a
 // benchmark can measure their bare fill cost; FILL_ONLY writes the constant on the pass's
 // own quads, so a benchmark can count the fragments the pass shades.
@@ -379,8 +380,13 @@ void main() {
         float kernel = 0.5 / radius;
 #endif
         vec3 tau = leg_optical_depth(texel, pixel, t_closest, v_closest);
+#ifdef GREY_MEDIA
+        vec3 transmitted = vec3(exp_neg(tau.x));  // the other channels hold the same tau
+#else
+        vec3 transmitted = exp_neg(tau);
+#endif
         radiance = kernel / sin_theta * v_flux * density_at(v_w0 + v_closest * v_dir)
-                   * exp_neg(tau);
+                   * transmitted;
     }
 #endif
     // f(w_b, -w_c): cos = -cos_cb, and |w_b x -w_c|^2 = sin2 is already here.

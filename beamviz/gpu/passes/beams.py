@@ -53,7 +53,7 @@ class BeamSplatPass(SplatPass):
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary, *, kernel: str,
                  plain_fill: bool = False, fill_only: bool = False,
                  grid: GridTextures | None = None, adaptive_widths: bool = False,
-                 interval_sigma_t: np.ndarray | None = None) -> None:
+                 interval_sigma_t: np.ndarray | None = None, grey: bool = False) -> None:
         """`plain_fill` draws the reference quads (the 1 px guard band the pass had before)
         with a constant fragment (their fill-rate bound); `fill_only` draws the pass's own
         quads with it (so a sample query counts the fragments the pass shades); `grid`
@@ -61,7 +61,8 @@ class BeamSplatPass(SplatPass):
         `adaptive_widths` the variant whose fragments read each beam's widths (fixed widths
         skip that work); `interval_sigma_t` (gpu/medium_regions.py
         `single_interval_sigma_t`) the variant whose fragments read the camera's optical
-        depth from `CameraTextures.interval` instead of its layers."""
+        depth from `CameraTextures.interval` instead of its layers; `grey` (every medium's
+        σt the same in all channels, `MediaTable.grey`) the variant with one exponential."""
         self.ctx = ctx
         self.grid = grid
         self.interval_sigma_t = interval_sigma_t
@@ -78,6 +79,8 @@ class BeamSplatPass(SplatPass):
             defines["ADAPTIVE_WIDTHS"] = None
         if interval_sigma_t is not None:
             defines["CAMERA_INTERVAL"] = None
+        if grey:
+            defines["GREY_MEDIA"] = None
         self.programs = {cover: shaders.program(ctx, "passes/beams.glsl",
                                                 {**defines, "COVER": cover})
                          for cover in COVERS}
