@@ -103,6 +103,8 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
         frame = trace_camera(prepared, (0.0, 0.0))
         backend.camera_textures.upload(frame.walk, prepared.media.sigma_t_uniform,
                                        interval=backend.reads_camera_interval)
+        if backend.grid is not None:  # grid media: the pass reads a deep shadow map
+            backend.build_grid_maps(1, radius, cam)
         for paths in path_counts:
             beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
             instances = pack_beams(beams, cam.position, prepared.media,
@@ -139,7 +141,9 @@ def pipeline_rows(prepared: PreparedScene, paths: int,
     """Stage times per pass of a progressive GPU render (`Renderer.run`, which shoots the
     next pass while the GPU draws this one) and the ratios the critical path is judged by:
     the pass wall time against its slowest stage, and the CPU work of the GPU stage
-    (camera rays, upload packing, readback, accumulation) against its raster time."""
+    (camera rays, upload packing, readback, accumulation) against its raster time. The grid
+    media's deep shadow maps are GPU work with a stage of their own ("grid maps", which
+    includes waiting for the 4-byte far distance of each map)."""
     scene = replace(prepared.scene, render=render_settings({"beams_per_pass": paths},
                                                            base=prepared.settings))
     p = replace(prepared, scene=scene)

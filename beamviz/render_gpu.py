@@ -41,13 +41,12 @@ from beamviz.gpu.layouts import pack_beams, pack_points, pack_surface_photons
 from beamviz.gpu.medium_regions import single_interval_sigma_t
 from beamviz.gpu.passes.beams import BeamSplatPass
 from beamviz.gpu.passes.camera_media import CameraMediaPass
+from beamviz.gpu.passes.grid_maps import GridMapPass
 from beamviz.gpu.passes.points import PointSplatPass
 from beamviz.gpu.passes.surface_photons import SurfacePhotonPass
 from beamviz.gpu.passes.surfaces import SurfacePass
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.gpu.targets import CameraTextures, PassTarget
-from beamviz.hetero.dsm import ShadowMapPass, build_map
-from beamviz.hetero.light_maps import build_light_maps
 from beamviz.plan import plan_for
 from beamviz.progressive import parallel_radius, relative_widths
 from beamviz.scene.camera import PinholeCamera
@@ -103,6 +102,8 @@ class GpuBackend:
         self.camera_textures = CameraTextures(self.ctx, cam.width, cam.height)
         self.grid = GridTextures(self.ctx, prepared) if prepared.media.heterogeneous.any() \
             else None
+        self.grid_maps = (GridMapPass(self.ctx, self.shaders, prepared, self.grid)
+                          if self.grid is not None else None)
         kernel = prepared.settings.kernel
         self.surface_pass = SurfacePass(self.ctx, self.shaders, prepared)
         self.surface_pass.grid = self.grid
@@ -164,15 +165,8 @@ class GpuBackend:
                 interval=self.reads_camera_interval)
         t1 = clock()
         if self.grid is not None:
-            self.grid.upload(self.build_shadow_map(pass_index, radius, cam))
-            self.shadow_maps_built += 1
-            if gpu_surfaces:
-                s = p.settings
-                self.grid.upload_light_maps(build_light_maps(
-                    p.media, p.lights, base=s.dsm_resolution, slices=s.dsm_slices,
-                    shrink=radius / s.radius,
-                    rng=pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS),
-                    max_texels=max(cam.width, cam.height)))
+            self.build_grid_maps(pass_index, radius, cam)
+        t_maps = clock()
         if self.point_pass is not None:
             points = points if points is not None else PointBatch.concatenate([])
             self.point_pass.upload(self._packed(points, cam))
@@ -208,7 +202,8 @@ class GpuBackend:
             image += self._camera_paths(frame, cam, jitter, beams, radius, pass_index,
                                         surface_photons, surface_radius)
         t5 = clock()
-        for stage, seconds in (("camera", t1 - t0), ("upload", t2 - t1), ("raster", t3 - t2),
+        for stage, seconds in (("camera", t1 - t0), ("grid maps", t_maps - t1),
+                               ("upload", t2 - t_maps), ("raster", t3 - t2),
                                ("readback", t4 - t3), ("camera paths", t5 - t4)):
             self.stage_seconds[stage] += seconds
         return image
@@ -266,13 +261,18 @@ class GpuBackend:
             return made[1]
         return _pack(batch, camera.position, self.prepared)
 
-    def build_shadow_map(self, pass_index: int, radius: float,
-                         camera: PinholeCamera) -> ShadowMapPass:
-        """This pass's deep shadow map; its texels shrink with the radius (beamviz.hetero.dsm)."""
+    def build_grid_maps(self, pass_index: int, radius: float, camera: PinholeCamera) -> None:
+        """March this pass's deep shadow maps of the grid medium on the GPU: the camera's,
+        whose texels shrink with the radius (beamviz.hetero.dsm), and where the GPU shades
+        the surfaces one per light, down to one texel per pixel of the film."""
         s = self.prepared.settings
-        return build_map(self.prepared.media, camera, base=s.dsm_resolution,
-                         slices=s.dsm_slices, shrink=radius / s.radius,
-                         rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP))
+        self.grid_maps.build(
+            camera, base=s.dsm_resolution, slices=s.dsm_slices, shrink=radius / s.radius,
+            camera_rng=pass_rng(s.seed, pass_index, STREAM_SHADOW_MAP),
+            light_rng=(pass_rng(s.seed, pass_index, STREAM_LIGHT_MAPS)
+                       if self.surface_pass.supported else None),
+            max_texels=max(camera.width, camera.height))
+        self.shadow_maps_built += 1
 
     def adopt(self, prepared: PreparedScene) -> bool:
         """Render `prepared` from now on, a new view of this backend's world (a camera move,
@@ -290,6 +290,8 @@ class GpuBackend:
         self.camera_paths = plan_for(prepared).camera_paths.on
         if self.camera_media is not None:
             self.camera_media.prepared = prepared
+        if self.grid_maps is not None:
+            self.grid_maps.prepared = prepared
         extent = max(prepared.extent, 1e-6)
         self.near, self.far = 1e-4 * extent, 1e4 * extent
         return True
@@ -302,6 +304,7 @@ class GpuBackend:
         if self.surface_photon_pass is not None:
             self.surface_photon_pass.release()
         if self.grid is not None:
+            self.grid_maps.release()
             self.grid.release()
         self.camera_textures.release()
         self.target.release()

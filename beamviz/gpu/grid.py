@@ -1,14 +1,14 @@
 """GPU resources of the grid medium: its density as a 3D texture (uploaded once) and the
-pass's deep shadow map (uploaded every pass). One grid medium per scene on the GPU: GLSL
-cannot index sampler arrays with a per-beam value."""
+pass's deep shadow maps, the camera's and one per light (marched on the GPU every pass by
+gpu/passes/grid_maps.py into the textures held here). One grid medium per scene on the
+GPU: GLSL cannot index sampler arrays with a per-beam value."""
 
 from __future__ import annotations
 
 import moderngl
 import numpy as np
 
-from beamviz.hetero.dsm import ShadowMapPass
-from beamviz.hetero.light_maps import MODE_POINT, LightMap
+from beamviz.hetero.light_maps import MODE_POINT, LightMapLayout
 from beamviz.scene.prepare import PreparedScene
 
 
@@ -37,43 +37,43 @@ class GridTextures:
         self.grid_min = media.grid_min[self.medium]
         self.grid_size = media.grid_max[self.medium] - self.grid_min
         self.depth: moderngl.Texture3D | None = None
-        self.map: ShadowMapPass | None = None
+        self.camera_far: float | None = None  # this pass's camera map: its far distance, m
+        self.camera_jitter = (0.0, 0.0)       # and its rays' offset in texels
         self.light_textures: list[moderngl.Texture3D] = []
-        self.light_maps: tuple[LightMap, ...] = ()
+        self.light_layouts: tuple[LightMapLayout, ...] = ()
 
-    def upload(self, shadow_map: ShadowMapPass) -> None:
-        tau = np.ascontiguousarray(shadow_map.tau[:, ::-1], np.float32)  # rows bottom-first
-        size = (tau.shape[2], tau.shape[1], tau.shape[0])
+    def camera_map_texture(self, size: tuple[int, int, int]) -> moderngl.Texture3D:
+        """The camera map's texture, (Wd, Hd, S + 1), rows bottom-first; remade when the
+        size changes."""
         if self.depth is None or self.depth.size != size:
             if self.depth is not None:
                 self.depth.release()
-            self.depth = self.ctx.texture3d(size, 1, dtype="f4")
-            self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
-            self.depth.repeat_x = self.depth.repeat_y = self.depth.repeat_z = False
-        self.depth.write(tau.tobytes())
-        self.map = shadow_map
+            self.depth = self._map_texture(size, wrap_x=False)
+        return self.depth
 
-    def upload_light_maps(self, maps: tuple[LightMap, ...]) -> None:
-        """This pass's light-space maps (one per light), for the surfaces' light legs."""
-        for i, light_map in enumerate(maps):
-            tau = np.ascontiguousarray(light_map.tau, np.float32)  # (S + 1, V, U): x fastest
-            size = (tau.shape[2], tau.shape[1], tau.shape[0])
-            if i >= len(self.light_textures) or self.light_textures[i].size != size:
-                texture = self.ctx.texture3d(size, 1, dtype="f4")
-                texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
-                texture.repeat_x = light_map.mode == MODE_POINT  # longitude wraps around
-                texture.repeat_y = texture.repeat_z = False
-                if i < len(self.light_textures):
-                    self.light_textures[i].release()
-                    self.light_textures[i] = texture
-                else:
-                    self.light_textures.append(texture)
-            self.light_textures[i].write(tau.tobytes())
-        self.light_maps = maps
+    def light_map_texture(self, i: int, size: tuple[int, int, int],
+                          mode: int) -> moderngl.Texture3D:
+        """Light i's map texture, (U, V, S + 1); a point light's longitude wraps around."""
+        if i < len(self.light_textures) and self.light_textures[i].size == size:
+            return self.light_textures[i]
+        texture = self._map_texture(size, wrap_x=mode == MODE_POINT)
+        if i < len(self.light_textures):
+            self.light_textures[i].release()
+            self.light_textures[i] = texture
+        else:
+            self.light_textures.append(texture)
+        return texture
+
+    def _map_texture(self, size: tuple[int, int, int], *, wrap_x: bool) -> moderngl.Texture3D:
+        texture = self.ctx.texture3d(size, 1, dtype="f4")
+        texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        texture.repeat_x = wrap_x
+        texture.repeat_y = texture.repeat_z = False
+        return texture
 
     def light_map_uniforms(self) -> dict:
         """Per-light uniform arrays (moderngl takes a one-element array as a plain value)."""
-        maps = self.light_maps
+        maps = self.light_layouts
         arrays = {
             "u_light_mode": [m.mode for m in maps],
             "u_light_axis": [tuple(m.axis) for m in maps],
@@ -94,12 +94,12 @@ class GridTextures:
             texture.use(first_unit + i)
 
     def uniforms(self, eye: np.ndarray) -> dict:
-        assert self.map is not None, "upload() a shadow map first"
+        assert self.camera_far is not None, "build this pass's camera map first"
         return {
             "u_grid_min": tuple(self.grid_min - eye),
             "u_grid_size": tuple(self.grid_size),
-            "u_grid_far": self.map.far,
-            "u_grid_jitter": self.map.node_jitter,
+            "u_grid_far": self.camera_far,
+            "u_grid_jitter": self.camera_jitter,
         }
 
     def bind(self, density_unit: int, depth_unit: int) -> None:

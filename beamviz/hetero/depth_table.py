@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
-from beamviz.shoot.tracking import grid_exit, grid_sigma_t
+from beamviz.shoot.tracking import grid_exit, grid_sigma_t, march_step
 
 
 @dataclass(frozen=True)
@@ -35,11 +35,22 @@ class DepthTable:
         return (1.0 - f) * self.tau[ray, j] + f * self.tau[ray, j + 1]
 
 
+def map_samples(media: MediaTable, far: float, slices: int, shrink: float) -> int:
+    """Samples of a deep shadow map whose rays reach `far`: `slices`, grown by 1/shrink (the
+    radius ratio r_i/r_1), but none closer together than the grids' march step. Counted, not
+    derived from a spacing, so that far distances a rounding apart give the same count."""
+    n_slices = int(max(1, np.ceil(slices / max(shrink, 1e-9))))
+    if not far > 0:
+        return 1
+    return max(1, min(n_slices, int(np.ceil(far / march_step(media)))))
+
+
 def march_table(media: MediaTable, origins: np.ndarray, directions: np.ndarray,
-                end_t: np.ndarray, *, step: float, offset: float,
-                far: np.ndarray | None = None) -> DepthTable:
-    """Tabulate τ along rays by the midpoint rule with samples about `step` apart, shifted
-    by `offset` (in [0, 1) of a sample spacing; random per pass for an unbiased average).
+                end_t: np.ndarray, *, offset: float, step: float | None = None,
+                samples: int | None = None, far: np.ndarray | None = None) -> DepthTable:
+    """Tabulate τ along rays by the midpoint rule with `samples` samples (or as many as
+    keep them about `step` apart), shifted by `offset` (in [0, 1) of a sample spacing;
+    random per pass for an unbiased average).
 
     far : common sample range per ray; default: where the ray leaves the grid media, but
     not past its surface (`end_t`).
@@ -47,7 +58,8 @@ def march_table(media: MediaTable, origins: np.ndarray, directions: np.ndarray,
     if far is None:
         far = np.minimum(grid_exit(media, origins, directions), end_t)
     far = np.maximum(far, 0.0)
-    samples = max(1, int(np.ceil(float(far.max(initial=0.0)) / step)))
+    if samples is None:
+        samples = max(1, int(np.ceil(float(far.max(initial=0.0)) / step)))
     h = far / samples
     tau = np.zeros((len(origins), samples + 1))
     for j in range(samples):

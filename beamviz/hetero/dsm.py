@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.hetero.depth_table import march_table
+from beamviz.hetero.depth_table import map_samples, march_table
 from beamviz.scene.camera import PinholeCamera
 from beamviz.scene.prepare import MediaTable
-from beamviz.shoot.tracking import grid_exit, march_step
+from beamviz.shoot.tracking import grid_exit
 
 
 @dataclass(frozen=True)
@@ -60,9 +60,8 @@ def build_map(media: MediaTable, camera: PinholeCamera, *, base: int, slices: in
     dirs = camera.directions_at(x, y)
     origins = np.broadcast_to(camera.position, dirs.shape)
     far = float(grid_exit(media, origins, dirs).max(initial=0.0))
-    n_slices = int(max(1, np.ceil(slices / max(shrink, 1e-9))))
-    step = max(far / n_slices, march_step(media)) if far > 0 else 1.0
-    table = march_table(media, origins, dirs, np.full(len(dirs), far), step=step,
+    samples = map_samples(media, far, slices, shrink)
+    table = march_table(media, origins, dirs, np.full(len(dirs), far), samples=samples,
                         offset=float(rng.random()), far=np.full(len(dirs), far))
     tau = table.tau.T.reshape(-1, hd, wd).astype(np.float32)
     return ShadowMapPass(tau, far, (float(jx), float(jy)))

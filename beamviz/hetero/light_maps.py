@@ -18,21 +18,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from beamviz.hetero.depth_table import march_table
+from beamviz.hetero.depth_table import map_samples, march_table
 from beamviz.scene.prepare import LIGHT_DIRECTIONAL, LIGHT_POINT, LightTable, MediaTable
 from beamviz.shoot.phase import orthonormal_basis
-from beamviz.shoot.tracking import grid_exit, march_step
+from beamviz.shoot.tracking import grid_exit
 
 MODE_POINT, MODE_SPOT, MODE_DIRECTIONAL = 0, 1, 2  # shared with passes/surface_grid.glsl
 
 
 @dataclass(frozen=True)
-class LightMap:
-    """One light's map. tau : (S + 1, V, U) float32; axis, tangent, bitangent : its frame;
-    scale : tan of the spot half-angle, or the aperture radius; far : m; jitter : texels."""
+class LightMapLayout:
+    """Where one light's map rays go, all that a lookup needs besides τ: `mode`; `axis`,
+    `tangent`, `bitangent` : the light's frame; `scale` : tan of the spot half-angle, or the
+    aperture radius; `far` : m; `jitter` : the rays' offset in texels."""
 
     mode: int
-    tau: np.ndarray
     axis: np.ndarray
     tangent: np.ndarray
     bitangent: np.ndarray
@@ -41,10 +41,28 @@ class LightMap:
     jitter: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class LightMap:
+    """One light's map: its layout and τ (S + 1, V, U) float32."""
+
+    layout: LightMapLayout
+    tau: np.ndarray
+
+
 def light_frame(lights: LightTable, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     axis = np.array([0.0, 0.0, 1.0]) if lights.kind[i] == LIGHT_POINT else lights.direction[i]
     t, b = orthonormal_basis(axis[None])
     return axis, t[0], b[0]
+
+
+def light_mode(lights: LightTable, i: int) -> tuple[int, float]:
+    """(mode, scale) of light i's map: scale is the aperture radius of a directional light,
+    the tan of a spot's half-angle, 1 for a point light."""
+    if lights.kind[i] == LIGHT_DIRECTIONAL:
+        return MODE_DIRECTIONAL, float(lights.aperture_radius[i])
+    if lights.kind[i] == LIGHT_POINT:
+        return MODE_POINT, 1.0
+    return MODE_SPOT, float(np.tan(np.arccos(np.clip(lights.cos_max[i], -1.0, 1.0))))
 
 
 def light_rays(lights: LightTable, i: int, u: np.ndarray, v: np.ndarray
@@ -52,31 +70,33 @@ def light_rays(lights: LightTable, i: int, u: np.ndarray, v: np.ndarray
     """(mode, origins (N, 3), directions (N, 3), scale) of light i's map rays at map
     coordinates u, v in [0, 1]."""
     axis, t, b = light_frame(lights, i)
-    if lights.kind[i] == LIGHT_DIRECTIONAL:
-        radius = float(lights.aperture_radius[i])
-        origins = (lights.position[i] + np.outer(radius * (2 * u - 1), t)
-                   + np.outer(radius * (2 * v - 1), b))
-        return MODE_DIRECTIONAL, origins, np.broadcast_to(axis, origins.shape), radius
+    mode, scale = light_mode(lights, i)
+    if mode == MODE_DIRECTIONAL:
+        origins = (lights.position[i] + np.outer(scale * (2 * u - 1), t)
+                   + np.outer(scale * (2 * v - 1), b))
+        return mode, origins, np.broadcast_to(axis, origins.shape), scale
     origins = np.broadcast_to(lights.position[i], (len(u), 3))
-    if lights.kind[i] == LIGHT_POINT:
+    if mode == MODE_POINT:
         phi = 2 * np.pi * (u - 0.5)
         cos = 2 * v - 1
         sin = np.sqrt(np.maximum(0.0, 1 - cos * cos))
         dirs = (np.outer(sin * np.cos(phi), t) + np.outer(sin * np.sin(phi), b)
                 + np.outer(cos, axis))
-        return MODE_POINT, origins, dirs, 1.0
-    tan_max = float(np.tan(np.arccos(np.clip(lights.cos_max[i], -1.0, 1.0))))
-    dirs = axis + np.outer(tan_max * (2 * u - 1), t) + np.outer(tan_max * (2 * v - 1), b)
-    return MODE_SPOT, origins, dirs / np.linalg.norm(dirs, axis=1, keepdims=True), tan_max
+        return mode, origins, dirs, scale
+    dirs = axis + np.outer(scale * (2 * u - 1), t) + np.outer(scale * (2 * v - 1), b)
+    return mode, origins, dirs / np.linalg.norm(dirs, axis=1, keepdims=True), scale
+
+
+def light_map_texels(base: int, shrink: float, max_texels: int | None) -> int:
+    """Texels across each light's map: `base` grown by 1/shrink, at most `max_texels`."""
+    texels = int(max(1, np.ceil(base / max(shrink, 1e-9))))
+    return texels if max_texels is None else max(min(texels, max_texels), 1)
 
 
 def build_light_maps(media: MediaTable, lights: LightTable, *, base: int, slices: int,
                      shrink: float, rng: np.random.Generator,
                      max_texels: int | None = None) -> tuple[LightMap, ...]:
-    texels = int(max(1, np.ceil(base / max(shrink, 1e-9))))
-    if max_texels is not None:
-        texels = max(min(texels, max_texels), 1)
-    n_slices = int(max(1, np.ceil(slices / max(shrink, 1e-9))))
+    texels = light_map_texels(base, shrink, max_texels)
     maps = []
     for i in range(lights.count):
         jx, jy = rng.random(2) - 0.5
@@ -85,11 +105,12 @@ def build_light_maps(media: MediaTable, lights: LightTable, *, base: int, slices
         v = (b.ravel() + 0.5 + jy) / texels
         mode, origins, dirs, scale = light_rays(lights, i, u, v)
         far = float(grid_exit(media, origins, dirs).max(initial=0.0))
-        step = max(far / n_slices, march_step(media)) if far > 0 else 1.0
+        samples = map_samples(media, far, slices, shrink)
         table = march_table(media, np.ascontiguousarray(origins), np.ascontiguousarray(dirs),
-                            np.full(len(u), far), step=step, offset=float(rng.random()),
+                            np.full(len(u), far), samples=samples, offset=float(rng.random()),
                             far=np.full(len(u), far))
         tau = table.tau.T.reshape(-1, texels, texels).astype(np.float32)
         axis, t, bt = light_frame(lights, i)
-        maps.append(LightMap(mode, tau, axis, t, bt, scale, far, (float(jx), float(jy))))
+        maps.append(LightMap(LightMapLayout(mode, axis, t, bt, scale, far,
+                                            (float(jx), float(jy))), tau))
     return tuple(maps)

@@ -275,7 +275,7 @@ class ViewerApp:
         self.display.upload(renderer.average.mean)
         t1 = time.perf_counter()
         delta = {k: backend.stage_seconds[k] - before.get(k, 0.0) for k in backend.stage_seconds}
-        gl = delta.get("upload", 0.0) + delta.get("raster", 0.0) + delta.get("readback", 0.0)
+        gl = sum(delta.get(k, 0.0) for k in ("grid maps", "upload", "raster", "readback"))
         camera = delta.get("camera", 0.0)
         paths = delta.get("camera paths", 0.0)
         timing = PassTiming(shoot=result.shoot_seconds, camera=camera, gl=gl,
