@@ -36,9 +36,10 @@
 // COVER_NEAR_PARALLEL; one program per draw, because llvmpipe runs both sides of every branch
 // for every fragment, so a uniform switch made each billboard fragment pay for the 2D form);
 // KERNEL_EPANECHNIKOV (else box); GRID_MEDIA when the scene has a grid medium (the
-// density texture and the deep shadow map are read only then); CAMERA_INTERVAL when every
-// pixel ray meets at most one interval of nonzero sigma_t, the same sigma_t everywhere
-// (gpu/medium_regions.py single_interval_sigma_t): each fragment then reads one texel,
+// density texture and the deep shadow map are read only then); CAMERA_INTERVAL when the
+// homogeneous sigma_t is nonzero in one convex region only, so that every pixel ray meets it
+// in one interval at most (gpu/medium_regions.py single_interval_sigma_t): each fragment
+// then reads one texel,
 // (s, t_in, t_out, 0), instead of the surface distance and the optical-depth layers (on
 // llvmpipe every fetch after the first costs about half the plain fill: BENCHMARKS.md
 // "Camera optical depth in the beam fragment"); GREY_MEDIA when every medium's sigma_t is the
