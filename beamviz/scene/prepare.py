@@ -7,6 +7,7 @@ builds the ray engine. The shooter, the CPU reference and the GPU all read `Prep
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -78,6 +79,22 @@ class MediaTable:
         """σt (M, 3) of the homogeneous media, zero rows for grid media: the part of the
         optical depth that is exact per interval (grids are ray marched)."""
         return np.where(self.heterogeneous[:, None], 0.0, self.sigma_t)
+
+    @functools.cached_property
+    def grid_voxels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every grid's density in one flat float32 array (C order), each medium's offset
+        into it (M,) and its shape (M, 3) (zeros for homogeneous media): the form the
+        compiled delta tracking reads."""
+        offsets = np.zeros(len(self.grids), np.int64)
+        shapes = np.zeros((len(self.grids), 3), np.int64)
+        parts, size = [], 0
+        for medium, grid in enumerate(self.grids):
+            if grid is not None:
+                offsets[medium], shapes[medium] = size, grid.shape
+                parts.append(np.ascontiguousarray(grid, np.float32).ravel())
+                size += grid.size
+        voxels = np.concatenate(parts) if parts else np.zeros(0, np.float32)
+        return voxels, offsets, shapes
 
     def grid_density(self, medium: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Density (N,) at points (N, 3) of the grid media `medium` (N,), one id per point."""

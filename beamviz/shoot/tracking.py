@@ -3,11 +3,16 @@
 Delta tracking draws tentative collisions against the medium's majorant σ̄ = σt·max(density)
 and accepts one with probability σt(x)/σ̄, which samples the true free-flight distribution
 without ever evaluating the transmittance; the light paths then carry short beams whose
-Tr_b/pdf ratio is exactly 1 (docs/theory.md §2.11).
+Tr_b/pdf ratio is exactly 1 (docs/theory.md §2.11). The tracking loop is compiled (numba):
+in numpy each round was a dozen gathers over the live paths, 58 ms of a 77 ms smoke_shaft
+pass (BENCHMARKS.md "Grid maps on the GPU").
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
@@ -27,38 +32,98 @@ def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
     path whose medium id is stale (it left the box through a crack in the geometry, and
     `tmax` may be inf), which would otherwise draw MAX_TENTATIVE rejected collisions.
 
+    Each round draws two numbers per live path, in path order (the numbers of
+    `rng.random((live, 2))`), so the result depends only on the generator's state.
+
     tally : if given, gets "tentative" (tentative collisions drawn), "rounds" (iterations
     of the loop, the longest path's count) and "outside" (paths with none of their box
     ahead) added.
     """
     n = len(origins)
     out = np.full(n, np.inf)
-    majorant = media.majorant[medium]
+    majorant = np.ascontiguousarray(media.majorant[medium], float)
     near, far = box_span(media.grid_min[medium], media.grid_max[medium], origins, directions)
     t = np.maximum(near, 0.0)  # zero density before the box: skipping it changes nothing
     end = np.minimum(tmax, far)
     ahead = end > t
     active = np.flatnonzero((majorant > 0) & ahead)
-    rounds = tentative = 0
-    for _ in range(MAX_TENTATIVE):
-        if len(active) == 0:
-            break
-        rounds += 1
-        tentative += len(active)
-        u = rng.random((len(active), 2))
-        t[active] += -np.log1p(-u[:, 0]) / majorant[active]
-        inside = t[active] < end[active]
-        active, u = active[inside], u[inside]
-        points = origins[active] + directions[active] * t[active, None]
-        sigma_t = media.sigma_t[medium[active], 0] * media.grid_density(medium[active], points)
-        accept = u[:, 1] * majorant[active] < sigma_t
-        out[active[accept]] = t[active[accept]]
-        active = active[~accept]
+    voxels, offsets, shapes = media.grid_voxels
+    rounds, tentative = _track(
+        rng, active, t, end, majorant, np.ascontiguousarray(origins, float),
+        np.ascontiguousarray(directions, float), np.ascontiguousarray(medium, np.int64),
+        np.ascontiguousarray(media.sigma_t[:, 0], float), voxels, offsets, shapes,
+        np.ascontiguousarray(media.grid_min, float), np.ascontiguousarray(media.grid_max, float),
+        out, MAX_TENTATIVE)
     if tally is not None:
         tally["tentative"] = tally.get("tentative", 0) + tentative
         tally["rounds"] = max(tally.get("rounds", 0), rounds)
         tally["outside"] = tally.get("outside", 0) + int((~ahead).sum())
     return out
+
+
+@numba.njit(cache=True)
+def _density(voxels, offset, shape, box_min, box_max, x, y, z):
+    """`scene.density.trilinear` at one point, in its order of operations."""
+    point = (x, y, z)
+    index0 = [0, 0, 0]
+    index1 = [0, 0, 0]
+    frac = [0.0, 0.0, 0.0]
+    for a in range(3):
+        u = (point[a] - box_min[a]) / (box_max[a] - box_min[a])
+        if not (u >= 0.0 and u <= 1.0):
+            return 0.0
+        n = shape[a]
+        c = min(max(u * n - 0.5, 0.0), n - 1)
+        i0 = min(math.floor(c), n - 1)
+        index0[a] = i0
+        index1[a] = min(i0 + 1, n - 1)
+        frac[a] = c - i0
+    out = 0.0
+    for corner in range(8):
+        w = 1.0
+        flat = 0
+        for a in range(3):
+            pick = (corner >> a) & 1
+            w = (w * frac[a]) if pick else (w * (1.0 - frac[a]))
+            flat = flat * shape[a] + (index1[a] if pick else index0[a])
+        out += w * voxels[offset + flat]
+    return out
+
+
+@numba.njit(cache=True)
+def _track(rng, active, t, end, majorant, origins, directions, medium, sigma_scale, voxels,
+           offsets, shapes, grid_min, grid_max, out, max_rounds):
+    """delta_track's loop over the live paths `active` (in place on t and out): returns
+    (rounds, tentative collisions)."""
+    live = active.copy()
+    n_live = len(live)
+    rounds = 0
+    tentative = 0
+    for _ in range(max_rounds):
+        if n_live == 0:
+            break
+        rounds += 1
+        tentative += n_live
+        kept = 0
+        for k in range(n_live):
+            i = live[k]
+            u0 = rng.random()
+            u1 = rng.random()
+            t[i] += -np.log1p(-u0) / majorant[i]
+            if not t[i] < end[i]:
+                continue
+            m = medium[i]
+            density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
+                               origins[i, 0] + directions[i, 0] * t[i],
+                               origins[i, 1] + directions[i, 1] * t[i],
+                               origins[i, 2] + directions[i, 2] * t[i])
+            if u1 * majorant[i] < sigma_scale[m] * density:
+                out[i] = t[i]
+            else:
+                live[kept] = i
+                kept += 1
+        n_live = kept
+    return rounds, tentative
 
 
 def grid_sigma_t(media: MediaTable, points: np.ndarray) -> np.ndarray:
