@@ -2,9 +2,10 @@
 wavefront's compaction.
 
 The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather and a
-scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); these kernels do the
-same work path by path, in one sweep over a range [lo, hi) of the wavefront, without
-temporaries. They hold no GIL (`nogil`), so ranges of one step run on several threads.
+scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); `step` does the same
+work path by path, all of a path's step (free flight, medium, surface, roulette) in one
+sweep over a range [lo, hi) of the wavefront, without temporaries. The kernels hold no GIL
+(`nogil`), so ranges of one step run on several threads.
 
 Each kernel reproduces, per path, the numpy formulas of `shoot/media.py` (free flight, the
 one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s basis) and
@@ -16,15 +17,15 @@ own exp and log). `cross_media` mirrors `PreparedScene.medium_across` (tested ag
 (the same starts, bit for bit, on the bundled scenes).
 
 With adaptive beam widths (render.beam_width), each path also carries its photon
-differentials (shoot/differentials.py): `medium_step` turns them into its beams' widths, and
-`surface_step` carries them to the surface and through it by Igehy's (1999) rules: transfer,
+differentials (shoot/differentials.py): `step` turns them into its beams' widths, and
+carries them to the surface and through it by Igehy's (1999) rules: transfer,
 mirror reflection and refraction at the (planar) triangle. A medium collision or a diffuse
 bounce ends them (`coherent` false): they belong to the new random numbers and lose meaning
 (docs/theory.md §7), so the path's later beams take the fixed radius r_1.
 
 Everything a range writes is indexed by path (or by the range's own slice of an output),
-and the energy ledger is summed per fixed-size chunk, so the result never depends on how
-many threads ran the ranges.
+and the energy ledger is summed per fixed-size block of paths (LEDGER_BLOCK), so the result
+never depends on how a step is cut into ranges, or on how many threads ran them.
 """
 
 from __future__ import annotations
@@ -50,27 +51,38 @@ from beamviz.shoot.media import EXP_LIMIT
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
 TWO_PI = 2.0 * np.pi
 
-# Path states within a step: after `medium_step` ESCAPED, COLLIDED (a medium collision),
-# CRACKED (left its medium through a crack) or AT_SURFACE; after `surface_step` a surface
+# Path states within a step: after `_medium_path` ESCAPED, COLLIDED (a medium collision),
+# CRACKED (left its medium through a crack) or AT_SURFACE; after `_surface_path` a surface
 # hit is COLLIDED (a scattering event) or CROSSED_NULL (an invisible boundary crossed).
 ESCAPED, COLLIDED, CRACKED, AT_SURFACE, CROSSED_NULL = 0, 1, 2, 3, 4
-# Rows of a chunk's ledger (per channel); rows 5-9 hold their rounding errors (`_book`).
+# Rows of a block's ledger (per channel); rows 5-9 hold their rounding errors (`_book`).
 L_MEDIUM, L_SURFACE, L_ESCAPED, L_TRUNCATED, L_ROULETTE = 0, 1, 2, 3, 4
+# What a call of `step` does: the whole step, only the free flight (STEP_FLIGHT), or all but
+# the free flight (STEP_MOVE), where grid media are delta-tracked in between.
+STEP_WHOLE, STEP_FLIGHT, STEP_MOVE = 0, 1, 2
+# Paths of a step per row of its energy ledger: path i books into row i // LEDGER_BLOCK, so
+# the sums do not depend on how the step is cut into ranges, as long as no two ranges share
+# a block (the ranges of a step start at multiples of it).
+LEDGER_BLOCK = 256
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
-def _book(ledger, chunk, row, c, x):
-    """ledger[chunk, row, c] += x, compensated (Neumaier): ledger[chunk, row + 5, c] holds the
-    running error, so a chunk's sum is as exact as numpy's pairwise one."""
-    total = ledger[chunk, row, c]
+def _neumaier(total, error, x):
+    """(total + x, the running error of the sum) of Neumaier's compensated summation."""
     new = total + x
     if abs(total) >= abs(x):
-        ledger[chunk, row + 5, c] += (total - new) + x
-    else:
-        ledger[chunk, row + 5, c] += (x - new) + total
-    ledger[chunk, row, c] = new
+        return new, error + ((total - new) + x)
+    return new, error + ((x - new) + total)
+
+
+@_jit
+def _book(ledger, block, row, c, x):
+    """ledger[block, row, c] += x, compensated (Neumaier): ledger[block, row + 5, c] holds the
+    running error, so a block's sum is as exact as numpy's pairwise one."""
+    ledger[block, row, c], ledger[block, row + 5, c] = _neumaier(
+        ledger[block, row, c], ledger[block, row + 5, c], x)
 
 
 @_jit
@@ -83,15 +95,14 @@ def _basis(n0, n1, n2):
 
 
 @_jit
-def _around(out, i, a0, a1, a2, cos, phi):
-    """out[i] = the unit direction at polar cosine `cos`, azimuth `phi` about (a0, a1, a2)."""
+def _around(a0, a1, a2, cos, phi):
+    """The unit direction at polar cosine `cos`, azimuth `phi` about (a0, a1, a2)."""
     sin = math.sqrt(max(0.0, 1.0 - cos * cos))
     t, s = _basis(a0, a1, a2)
     x = sin * math.cos(phi)
     y = sin * math.sin(phi)
-    out[i, 0] = t[0] * x + s[0] * y + a0 * cos
-    out[i, 1] = t[1] * x + s[1] * y + a1 * cos
-    out[i, 2] = t[2] * x + s[2] * y + a2 * cos
+    return (t[0] * x + s[0] * y + a0 * cos, t[1] * x + s[1] * y + a1 * cos,
+            t[2] * x + s[2] * y + a2 * cos)
 
 
 @_jit
@@ -105,31 +116,47 @@ def _hg_cos(g, u):
 
 
 @_jit
-def _box_exit(bmin, bmax, m, p, w, slack):
-    """`media.box_exit` for one ray."""
-    near = -np.inf
-    far = np.inf
-    for k in range(3):
-        t1 = (bmin[m, k] - slack - p[k]) / w[k]
-        t2 = (bmax[m, k] + slack - p[k]) / w[k]
-        lo = min(t1, t2)
-        hi = max(t1, t2)
-        if not math.isnan(lo):
-            near = max(near, lo)
-        if not math.isnan(hi):
-            far = min(far, hi)
+def _slab(near, far, lo, hi, p, w, slack):
+    """One axis of `media.box_exit`: (near, far) narrowed to the slab [lo, hi] (widened by
+    `slack`) of the ray p + t w. Scalars only, like the kernels' other per-path helpers: a
+    helper that takes arrays and branches costs two atomic reference counts per array and
+    call (numba does not prune them), more than the rest of its work."""
+    t1 = (lo - slack - p) / w
+    t2 = (hi + slack - p) / w
+    t_lo = min(t1, t2)
+    t_hi = max(t1, t2)
+    if not math.isnan(t_lo):
+        near = max(near, t_lo)
+    if not math.isnan(t_hi):
+        far = min(far, t_hi)
+    return near, far
+
+
+@_jit
+def _box_exit(near, far):
+    """`media.box_exit` of the (near, far) span `_slab` left."""
     return far if near <= 0.0 and far >= 0.0 else 0.0
 
 
 @_jit
-def _mean_relative_exp(st, d, scale, lam):
-    """mean_c scale_c exp(-(σt_c - σt_λ) d), as `media._mean_relative_exp`."""
+def _relative_exp(s_c, s_lam, d, scale):
+    """One term of `_mean_relative_exp`."""
+    diff = (s_c - s_lam) * d
+    if math.isnan(diff):
+        diff = 0.0
+    return scale * math.exp(-min(max(diff, -EXP_LIMIT), EXP_LIMIT))
+
+
+@_jit
+def _mean_relative_exp(sigma_t, m, d, weighted, lam):
+    """mean_c scale_c exp(-(σt_c - σt_λ) d), as `media._mean_relative_exp`, with σt that of
+    medium m and scale_c = σt_c where `weighted`, else 1."""
+    s0, s1, s2 = sigma_t[m, 0], sigma_t[m, 1], sigma_t[m, 2]
+    s_lam = sigma_t[m, lam]
     total = 0.0
-    for c in range(3):
-        diff = (st[c] - st[lam]) * d
-        if math.isnan(diff):
-            diff = 0.0
-        total += scale[c] * math.exp(-min(max(diff, -EXP_LIMIT), EXP_LIMIT))
+    total += _relative_exp(s0, s_lam, d, s0 if weighted else 1.0)
+    total += _relative_exp(s1, s_lam, d, s1 if weighted else 1.0)
+    total += _relative_exp(s2, s_lam, d, s2 if weighted else 1.0)
     return total / 3.0
 
 
@@ -199,11 +226,12 @@ def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, 
             power[i, c] = light_power[w, c] / (prob[w] * n)
         medium[i] = light_medium[w]
         if k == LIGHT_POINT:
-            _around(dirs, i, 0.0, 0.0, 1.0, 1.0 - 2.0 * u[i, 0], TWO_PI * u[i, 1])
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(0.0, 0.0, 1.0, 1.0 - 2.0 * u[i, 0],
+                                                         TWO_PI * u[i, 1])
         elif k == LIGHT_SPOT:
             cos = 1.0 - u[i, 0] * (1.0 - cos_max[w])
-            _around(dirs, i, direction[w, 0], direction[w, 1], direction[w, 2], cos,
-                    TWO_PI * u[i, 1])
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(direction[w, 0], direction[w, 1],
+                                                         direction[w, 2], cos, TWO_PI * u[i, 1])
         elif k == LIGHT_DIRECTIONAL:
             a0, a1, a2 = direction[w, 0], direction[w, 1], direction[w, 2]
             t, s = _basis(a0, a1, a2)
@@ -217,143 +245,19 @@ def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, 
 
 
 @_jit
-def flight(lo, hi, pos, dirs, medium, t, u, sigma_t, grey, heterogeneous, bound_min,
-           bound_max, eps, end, d, leaked, grid):
-    """Where each path's segment ends (`end`: the surface hit, or the medium's bounds for a
-    path that left through a crack, `leaked`) and its free-flight distance `d` in a
-    homogeneous medium (inf outside media; grid media, flagged in `grid`, are tracked by
-    the caller)."""
-    for i in range(lo, hi):
-        m = medium[i]
-        end[i] = t[i]
-        d[i] = np.inf
-        leaked[i] = False
-        grid[i] = False
-        if m == VACUUM:
-            continue
-        bound = _box_exit(bound_min, bound_max, m, pos[i], dirs[i], eps)
-        if bound < t[i]:
-            leaked[i] = True
-            end[i] = bound
-        if heterogeneous[m]:
-            grid[i] = True
-            continue
-        channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
-        s = sigma_t[m, channel]
-        d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
-
-
-@_jit
-def medium_step(lo, hi, chunk, pos, dirs, power, medium, bounce, path, t, tri, u, end, d,
-                grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams, store_points,
-                adaptive, diff, coherent, width_fixed, width_min, width_max,
-                state, ledger, beam_origin, beam_dir, beam_length, beam_power, beam_medium,
-                beam_bounce, beam_path, beam_width, point_pos, point_dir, point_power,
-                point_medium, point_bounce):
-    """Store each path's beam (into the outputs from `lo` on) and move it through its
-    medium: pass-through weight, or collision weight and a new HG direction (with a photon
-    point when asked). Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the
-    absorbed and escaped power in `ledger[chunk]`. A beam's widths are `width_fixed`, or
-    with `adaptive` those of its path's differentials while they are `coherent` (a medium
-    collision ends them), clamped to [width_min, width_max].
-
-    Returns (beams stored, points stored)."""
-    nb = lo
-    np_ = lo
-    for i in range(lo, hi):
-        m = medium[i]
-        if m == VACUUM:
-            state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
-            if state[i] == ESCAPED:
-                for c in range(3):
-                    _book(ledger, chunk, L_ESCAPED, c, power[i, c])
-            continue
-        length = min(d[i], end[i]) if grid[i] else end[i]
-        if scatters[m] and length > 0 and store_beams:
-            for c in range(3):
-                beam_origin[nb, c] = pos[i, c]
-                beam_dir[nb, c] = dirs[i, c]
-                beam_power[nb, c] = power[i, c]
-            beam_length[nb] = length
-            beam_medium[nb] = m
-            beam_bounce[nb] = bounce[i]
-            beam_path[nb] = path[i]
-            if adaptive and coherent[i]:
-                d0, d1, d2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-                beam_width[nb, 0] = _width(diff, i, d0, d1, d2, 0.0, width_min, width_max)
-                beam_width[nb, 1] = _width(diff, i, d0, d1, d2, length, width_min, width_max)
-            else:
-                beam_width[nb, 0] = beam_width[nb, 1] = width_fixed
-            nb += 1
-        st = sigma_t[m]
-        if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
-            di = d[i]
-            for c in range(3):
-                old = power[i, c]
-                if grey[m]:
-                    w = sigma_s[m, c] / st[c] if st[c] > 0 else 0.0
-                else:
-                    w = sigma_s[m, c] / _mean_relative_exp(st, di, st, c)
-                    if not math.isfinite(w):
-                        w = 0.0
-                power[i, c] = old * w
-                _book(ledger, chunk, L_MEDIUM, c, old - power[i, c])
-            for c in range(3):
-                pos[i, c] = pos[i, c] + dirs[i, c] * di
-            if store_points:
-                for c in range(3):
-                    point_pos[np_, c] = pos[i, c]
-                    point_dir[np_, c] = dirs[i, c]
-                    point_power[np_, c] = power[i, c]
-                point_medium[np_] = m
-                point_bounce[np_] = bounce[i]
-                np_ += 1
-            cos = _hg_cos(g[m], u[i, 2])
-            _around(dirs, i, dirs[i, 0], dirs[i, 1], dirs[i, 2], cos, TWO_PI * u[i, 3])
-            if adaptive:
-                coherent[i] = False
-            state[i] = COLLIDED
-            continue
-        # Medium passage without collision: Tr / P(no collision) (1 in grey media).
-        if not grey[m]:
-            ones = np.ones(3)
-            for c in range(3):
-                old = power[i, c]
-                w = 1.0 / _mean_relative_exp(st, end[i], ones, c)
-                if w == np.inf:
-                    w = 0.0
-                power[i, c] = old * w
-                _book(ledger, chunk, L_MEDIUM, c, old - power[i, c])
-        if leaked[i]:
-            state[i] = CRACKED
-        elif tri[i] == MISS:
-            state[i] = ESCAPED
-            for c in range(3):
-                _book(ledger, chunk, L_ESCAPED, c, power[i, c])
-        else:
-            state[i] = AT_SURFACE
-    return nb - lo, np_ - lo
-
-
-@_jit
-def _dot(a, i, b0, b1, b2):
-    return a[i, 0] * b0 + a[i, 1] * b1 + a[i, 2] * b2
-
-
-@_jit
 def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
     """The shading normal of triangle k at point p, as `geometry.interpolate_normals`
     (clipped barycentric weights, the geometric normal n where the mix is not on its side)."""
-    c = vertex_normal[k]
-    if (c[0, 0] == c[1, 0] == c[2, 0] and c[0, 1] == c[1, 1] == c[2, 1]
-            and c[0, 2] == c[1, 2] == c[2, 2]):
-        if c[0, 0] * n0 + c[0, 1] * n1 + c[0, 2] * n2 <= 0:
+    c = vertex_normal
+    if (c[k, 0, 0] == c[k, 1, 0] == c[k, 2, 0] and c[k, 0, 1] == c[k, 1, 1] == c[k, 2, 1]
+            and c[k, 0, 2] == c[k, 1, 2] == c[k, 2, 2]):
+        if c[k, 0, 0] * n0 + c[k, 0, 1] * n1 + c[k, 0, 2] * n2 <= 0:
             return n0, n1, n2
-        return c[0, 0], c[0, 1], c[0, 2]
-    a = triangles[k, 0]
-    e10, e11, e12 = triangles[k, 1, 0] - a[0], triangles[k, 1, 1] - a[1], triangles[k, 1, 2] - a[2]
-    e20, e21, e22 = triangles[k, 2, 0] - a[0], triangles[k, 2, 1] - a[1], triangles[k, 2, 2] - a[2]
-    v0, v1, v2 = p0 - a[0], p1 - a[1], p2 - a[2]
+        return c[k, 0, 0], c[k, 0, 1], c[k, 0, 2]
+    a0, a1, a2 = triangles[k, 0, 0], triangles[k, 0, 1], triangles[k, 0, 2]
+    e10, e11, e12 = triangles[k, 1, 0] - a0, triangles[k, 1, 1] - a1, triangles[k, 1, 2] - a2
+    e20, e21, e22 = triangles[k, 2, 0] - a0, triangles[k, 2, 1] - a1, triangles[k, 2, 2] - a2
+    v0, v1, v2 = p0 - a0, p1 - a1, p2 - a2
     d00 = e10 * e10 + e11 * e11 + e12 * e12
     d01 = e10 * e20 + e11 * e21 + e12 * e22
     d11 = e20 * e20 + e21 * e21 + e22 * e22
@@ -373,131 +277,12 @@ def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
 
 
 @_jit
-def surface_step(lo, hi, chunk, pos, dirs, power, bounce, t, tri, u, state,
-                 triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
-                 ior, eps, store_photons, adaptive, diff, coherent, crossed, to_front, ledger,
-                 ph_pos, ph_normal, ph_dir, ph_power, ph_surface, ph_bounce):
-    """Scatter or cross each path with state AT_SURFACE at its hit: `crossed` paths take the
-    medium behind the surface (`to_front`: travelling towards the side the normal points
-    to), found by the caller. Sets state COLLIDED for a scattering event (any non-NULL
-    surface). Returns the number of surface photons stored (from `lo` on).
-
-    A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997 §5.3, p. 155;
-    docs/estimators.md "Shading normals"): directions are drawn ∝ cos about the shading
-    normal n_s, and the weight is albedo · (|wi·n_s|/|wi·n_g|) · (|wo·n_g|/|wo·n_s|), wi
-    toward the light, wo the new direction. The first factor, which turns the flux that
-    crossed the geometric surface into the flux the shading frame receives, is also in the
-    stored photon's power. A path that arrives below the shading hemisphere, or would leave
-    below the geometric surface, is absorbed (no light through the surface).
-
-    With `adaptive`, carries the `coherent` paths' differentials to the hit and through the
-    surface (a diffuse bounce ends them)."""
-    nph = lo
-    for i in range(lo, hi):
-        crossed[i] = False
-        if state[i] != AT_SURFACE:
-            continue
-        k = tri[i]
-        surf = triangle_surface[k]
-        n0, n1, n2 = triangle_normal[k, 0], triangle_normal[k, 1], triangle_normal[k, 2]
-        w0, w1, w2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-        ti = t[i]
-        h0, h1, h2 = pos[i, 0] + w0 * ti, pos[i, 1] + w1 * ti, pos[i, 2] + w2 * ti
-        cos_n = n0 * w0 + n1 * w1 + n2 * w2
-        sign = 1.0 if cos_n < 0 else -1.0
-        f0, f1, f2 = n0 * sign, n1 * sign, n2 * sign  # facing the side the photon came from
-        kd = kind[surf]
-        cross = False
-        keep_diff = adaptive and coherent[i]
-        if keep_diff:
-            _transfer(diff, i, ti, w0, w1, w2, n0, n1, n2)
-        if kd == NULL:
-            cross = True
-        elif kd == DIFFUSE:
-            s0, s1, s2 = _shading_normal(triangles, vertex_normal, k, h0, h1, h2, n0, n1, n2)
-            s0, s1, s2 = s0 * sign, s1 * sign, s2 * sign  # on the arrival side, as f
-            # A flat triangle's shading normal is its geometric one, bit for bit, and both
-            # ratios are 1: skipping them keeps flat surfaces' paths what they always were.
-            flat = s0 == f0 and s1 == f1 and s2 == f2
-            cos_in_g = -(w0 * f0 + w1 * f1 + w2 * f2)
-            cos_in_s = -(w0 * s0 + w1 * s1 + w2 * s2)
-            arrive = 1.0 if flat else (cos_in_s / cos_in_g if cos_in_s > 0 else 0.0)
-            if store_photons and bounce[i] >= 1 and arrive > 0:
-                ph_pos[nph, 0], ph_pos[nph, 1], ph_pos[nph, 2] = h0, h1, h2
-                ph_normal[nph, 0], ph_normal[nph, 1], ph_normal[nph, 2] = f0, f1, f2
-                ph_dir[nph, 0], ph_dir[nph, 1], ph_dir[nph, 2] = w0, w1, w2
-                for c in range(3):
-                    ph_power[nph, c] = power[i, c] * arrive
-                ph_surface[nph] = surf
-                ph_bounce[nph] = bounce[i]
-                nph += 1
-            cos_out_s = math.sqrt(u[i, 2])
-            _around(dirs, i, s0, s1, s2, cos_out_s, TWO_PI * u[i, 3])
-            cos_out_g = _dot(dirs, i, f0, f1, f2)
-            leave = 1.0
-            if not flat:
-                leave = cos_out_g / cos_out_s if cos_out_g > 0 and cos_out_s > 0 else 0.0
-            for c in range(3):
-                old = power[i, c]
-                if flat:
-                    power[i, c] = old * albedo[surf, c]
-                    _book(ledger, chunk, L_SURFACE, c, old * (1.0 - albedo[surf, c]))
-                else:
-                    power[i, c] = old * albedo[surf, c] * (arrive * leave)
-                    _book(ledger, chunk, L_SURFACE, c, old - power[i, c])
-            if adaptive:
-                coherent[i] = False
-        elif kd == MIRROR:
-            k2 = 2.0 * (w0 * f0 + w1 * f1 + w2 * f2)
-            dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * f0, w1 - k2 * f1, w2 - k2 * f2
-            if keep_diff:
-                _reflect_differentials(diff, i, f0, f1, f2)
-        elif kd == DIELECTRIC:  # reflect with probability F, else refract
-            entering = cos_n < 0
-            e0, e1, e2 = (n0, n1, n2) if entering else (-n0, -n1, -n2)
-            eta = 1.0 / ior[surf] if entering else ior[surf]
-            cos_i = -(w0 * e0 + w1 * e1 + w2 * e2)
-            sin2_t = eta * eta * max(0.0, 1.0 - cos_i * cos_i)
-            cos_t = math.sqrt(max(0.0, 1.0 - sin2_t))
-            if sin2_t >= 1.0:
-                f = 1.0
-            else:
-                rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
-                rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
-                f = 0.5 * (rs * rs + rp * rp)
-                if math.isnan(f):
-                    f = 1.0
-            if u[i, 4] >= f:
-                cross = True
-                k2 = eta * cos_i - cos_t
-                x0, x1, x2 = eta * w0 + k2 * e0, eta * w1 + k2 * e1, eta * w2 + k2 * e2
-                norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-                dirs[i, 0], dirs[i, 1], dirs[i, 2] = x0 / norm, x1 / norm, x2 / norm
-                if keep_diff:
-                    if cos_t > 0.0:
-                        _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2)
-                    else:  # at the critical angle the refracted spread is unbounded
-                        coherent[i] = False
-            else:
-                k2 = 2.0 * (w0 * e0 + w1 * e1 + w2 * e2)
-                dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * e0, w1 - k2 * e1, w2 - k2 * e2
-                if keep_diff:
-                    _reflect_differentials(diff, i, e0, e1, e2)
-        # Crossing puts the path on the far side of the surface.
-        side = -eps if cross else eps
-        pos[i, 0], pos[i, 1], pos[i, 2] = h0 + f0 * side, h1 + f1 * side, h2 + f2 * side
-        crossed[i] = cross
-        to_front[i] = cos_n > 0
-        state[i] = CROSSED_NULL if kd == NULL else COLLIDED
-    return nph - lo
-
-
-@_jit
 def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
                 back_medium, box_of, has_box, box_min, box_max, medium):
-    """The medium past the surface each `crossed` path went through, as
-    `PreparedScene.medium_across`: the surface's side medium, or past a medium box's face
-    the medium whose box strictly holds the point (the last such, as there)."""
+    """The medium past the surface each `crossed` path in [lo, hi) went through (`to_front`:
+    travelling towards the side its normal points to), as `PreparedScene.medium_across`: the
+    surface's side medium, or past a medium box's face the medium whose box strictly holds
+    the point (the last such, as there)."""
     for i in range(lo, hi):
         if not crossed[i]:
             continue
@@ -519,21 +304,260 @@ def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_med
 
 
 @_jit
-def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounces,
-                  roulette_after, ledger, alive):
-    """Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play
-    Russian roulette on the throughput relative to the emitted power; `alive` says which
-    paths go on."""
+def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, diff, coherent,
+         t, tri, u, end, d, leaked, grid, state, alive, crossed, to_front,
+         sigma_t, sigma_s, grey, scatters, g, heterogeneous, bound_min, bound_max,
+         triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo, ior,
+         front_medium, back_medium, box_of, has_box, box_min, box_max,
+         eps, store_beams, store_points, store_photons, adaptive, width_fixed, width_min,
+         width_max, max_bounces, roulette_after, ledger, beam_row,
+         beam_origin, beam_dir, beam_length, beam_power, beam_medium, beam_bounce, beam_path,
+         beam_width, point_pos, point_dir, point_power, point_medium, point_bounce,
+         ph_pos, ph_normal, ph_dir, ph_power, ph_surface, ph_bounce):
+    """One wavefront step of the paths in [lo, hi), after their casts (`t`, `tri`; `u` the
+    step's random numbers), path by path. Path i books its power in
+    `ledger[i // LEDGER_BLOCK]`. A path stores at most one beam, point and surface photon
+    per step: the range's beams go to rows `beam_row + lo` on, its points and photons to
+    rows `lo` on. Returns (beams, points, surface photons, paths that left their medium
+    through a crack: state CRACKED).
+
+    1. The free flight: where the segment ends, and the free-flight distance in a
+       homogeneous medium (`phase` STEP_FLIGHT does only this; STEP_MOVE all but this,
+       for grid media, which the caller delta-tracks in between).
+    2. The medium: store the path's beam, then move it through its medium: pass-through
+       weight, or collision weight and a new HG direction (with a photon point when asked).
+       Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the absorbed and
+       escaped power. A beam's widths are `width_fixed`, or with `adaptive` those of its
+       path's differentials while they are `coherent` (a medium collision ends them),
+       clamped to [width_min, width_max].
+    3. The surface (state AT_SURFACE): scatter (state COLLIDED: any non-NULL surface) or
+       cross it (CROSSED_NULL, `crossed`), and a crossing path takes the medium behind it
+       (`cross_media`, after the loop; `to_front`: it travels towards the side the normal
+       points to). A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997
+       §5.3, p. 155; docs/estimators.md "Shading normals"): directions are drawn ∝ cos
+       about the shading normal n_s, and the weight is albedo · (|wi·n_s|/|wi·n_g|) ·
+       (|wo·n_g|/|wo·n_s|), wi toward the light, wo the new direction. The first factor,
+       which turns the flux that crossed the geometric surface into the flux the shading
+       frame receives, is also in the stored photon's power. A path that arrives below the
+       shading hemisphere, or would leave below the geometric surface, is absorbed (no
+       light through the surface). With `adaptive`, the `coherent` paths' differentials
+       are carried to the hit and through the surface (a diffuse bounce ends them).
+    4. The bounce count, `max_bounces` and Russian roulette on the throughput relative to
+       the emitted power (`alive`: the paths that go on).
+
+    Each path's events are those the separate kernels of each stage gave before they were
+    joined into one sweep, and each ledger row gets its terms in the same order. The loop
+    is flat, and its helpers take scalars (see `_slab`)."""
+    nb = beam_row + lo
+    np_ = lo
+    nph = lo
+    cracked = 0
     for i in range(lo, hi):
-        if state[i] == ESCAPED:
-            alive[i] = False
-            continue
-        live = True
+        block = i // LEDGER_BLOCK
+        m = medium[i]
+        if phase != STEP_MOVE:
+            # Where the segment ends (`end`: the surface hit, or the medium's bounds for a
+            # path that left through a crack, `leaked`), and the free-flight distance `d`
+            # in a homogeneous medium (inf outside media; grid media, flagged in `grid`,
+            # are tracked by the caller).
+            end[i] = t[i]
+            d[i] = np.inf
+            leaked[i] = False
+            grid[i] = False
+            if m != VACUUM:
+                near, far = _slab(-np.inf, np.inf, bound_min[m, 0], bound_max[m, 0],
+                                  pos[i, 0], dirs[i, 0], eps)
+                near, far = _slab(near, far, bound_min[m, 1], bound_max[m, 1], pos[i, 1],
+                                  dirs[i, 1], eps)
+                near, far = _slab(near, far, bound_min[m, 2], bound_max[m, 2], pos[i, 2],
+                                  dirs[i, 2], eps)
+                bound = _box_exit(near, far)
+                if bound < t[i]:
+                    leaked[i] = True
+                    end[i] = bound
+                if heterogeneous[m]:
+                    grid[i] = True
+                else:
+                    channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
+                    s = sigma_t[m, channel]
+                    d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
+            if phase == STEP_FLIGHT:
+                continue
+        if m == VACUUM:
+            state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
+            if state[i] == ESCAPED:
+                for c in range(3):
+                    _book(ledger, block, L_ESCAPED, c, power[i, c])
+        else:
+            length = min(d[i], end[i]) if grid[i] else end[i]
+            if scatters[m] and length > 0 and store_beams:
+                for c in range(3):
+                    beam_origin[nb, c] = pos[i, c]
+                    beam_dir[nb, c] = dirs[i, c]
+                    beam_power[nb, c] = power[i, c]
+                beam_length[nb] = length
+                beam_medium[nb] = m
+                beam_bounce[nb] = bounce[i]
+                beam_path[nb] = path[i]
+                if adaptive and coherent[i]:
+                    d0, d1, d2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                    beam_width[nb, 0] = _width(diff, i, d0, d1, d2, 0.0, width_min, width_max)
+                    beam_width[nb, 1] = _width(diff, i, d0, d1, d2, length, width_min, width_max)
+                else:
+                    beam_width[nb, 0] = beam_width[nb, 1] = width_fixed
+                nb += 1
+            if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
+                di = d[i]
+                for c in range(3):
+                    old = power[i, c]
+                    if grey[m]:
+                        s_c = sigma_t[m, c]
+                        w = sigma_s[m, c] / s_c if s_c > 0 else 0.0
+                    else:
+                        w = sigma_s[m, c] / _mean_relative_exp(sigma_t, m, di, True, c)
+                        if not math.isfinite(w):
+                            w = 0.0
+                    power[i, c] = old * w
+                    _book(ledger, block, L_MEDIUM, c, old - power[i, c])
+                for c in range(3):
+                    pos[i, c] = pos[i, c] + dirs[i, c] * di
+                if store_points:
+                    for c in range(3):
+                        point_pos[np_, c] = pos[i, c]
+                        point_dir[np_, c] = dirs[i, c]
+                        point_power[np_, c] = power[i, c]
+                    point_medium[np_] = m
+                    point_bounce[np_] = bounce[i]
+                    np_ += 1
+                cos = _hg_cos(g[m], u[i, 2])
+                dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(dirs[i, 0], dirs[i, 1], dirs[i, 2],
+                                                             cos, TWO_PI * u[i, 3])
+                if adaptive:
+                    coherent[i] = False
+                state[i] = COLLIDED
+            else:  # Medium passage without collision: Tr / P(no collision) (1 in grey media).
+                if not grey[m]:
+                    for c in range(3):
+                        old = power[i, c]
+                        w = 1.0 / _mean_relative_exp(sigma_t, m, end[i], False, c)
+                        if w == np.inf:
+                            w = 0.0
+                        power[i, c] = old * w
+                        _book(ledger, block, L_MEDIUM, c, old - power[i, c])
+                if leaked[i]:
+                    state[i] = CRACKED
+                elif tri[i] == MISS:
+                    state[i] = ESCAPED
+                    for c in range(3):
+                        _book(ledger, block, L_ESCAPED, c, power[i, c])
+                else:
+                    state[i] = AT_SURFACE
+        if state[i] == CRACKED:
+            cracked += 1
+        elif state[i] == AT_SURFACE:
+            k = tri[i]
+            surf = triangle_surface[k]
+            n0, n1, n2 = triangle_normal[k, 0], triangle_normal[k, 1], triangle_normal[k, 2]
+            w0, w1, w2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+            ti = t[i]
+            h0, h1, h2 = pos[i, 0] + w0 * ti, pos[i, 1] + w1 * ti, pos[i, 2] + w2 * ti
+            cos_n = n0 * w0 + n1 * w1 + n2 * w2
+            sign = 1.0 if cos_n < 0 else -1.0
+            f0, f1, f2 = n0 * sign, n1 * sign, n2 * sign  # facing the side the photon came from
+            kd = kind[surf]
+            cross = False
+            keep_diff = adaptive and coherent[i]
+            if keep_diff:
+                _transfer(diff, i, ti, w0, w1, w2, n0, n1, n2)
+            if kd == NULL:
+                cross = True
+            elif kd == DIFFUSE:
+                s0, s1, s2 = _shading_normal(triangles, vertex_normal, k, h0, h1, h2, n0, n1, n2)
+                s0, s1, s2 = s0 * sign, s1 * sign, s2 * sign  # on the arrival side, as f
+                # A flat triangle's shading normal is its geometric one, bit for bit, and both
+                # ratios are 1: skipping them keeps flat surfaces' paths what they always were.
+                flat = s0 == f0 and s1 == f1 and s2 == f2
+                cos_in_g = -(w0 * f0 + w1 * f1 + w2 * f2)
+                cos_in_s = -(w0 * s0 + w1 * s1 + w2 * s2)
+                arrive = 1.0 if flat else (cos_in_s / cos_in_g if cos_in_s > 0 else 0.0)
+                if store_photons and bounce[i] >= 1 and arrive > 0:
+                    ph_pos[nph, 0], ph_pos[nph, 1], ph_pos[nph, 2] = h0, h1, h2
+                    ph_normal[nph, 0], ph_normal[nph, 1], ph_normal[nph, 2] = f0, f1, f2
+                    ph_dir[nph, 0], ph_dir[nph, 1], ph_dir[nph, 2] = w0, w1, w2
+                    for c in range(3):
+                        ph_power[nph, c] = power[i, c] * arrive
+                    ph_surface[nph] = surf
+                    ph_bounce[nph] = bounce[i]
+                    nph += 1
+                cos_out_s = math.sqrt(u[i, 2])
+                o0, o1, o2 = _around(s0, s1, s2, cos_out_s, TWO_PI * u[i, 3])
+                dirs[i, 0], dirs[i, 1], dirs[i, 2] = o0, o1, o2
+                cos_out_g = o0 * f0 + o1 * f1 + o2 * f2
+                leave = 1.0
+                if not flat:
+                    leave = cos_out_g / cos_out_s if cos_out_g > 0 and cos_out_s > 0 else 0.0
+                for c in range(3):
+                    old = power[i, c]
+                    if flat:
+                        power[i, c] = old * albedo[surf, c]
+                        _book(ledger, block, L_SURFACE, c, old * (1.0 - albedo[surf, c]))
+                    else:
+                        power[i, c] = old * albedo[surf, c] * (arrive * leave)
+                        _book(ledger, block, L_SURFACE, c, old - power[i, c])
+                if adaptive:
+                    coherent[i] = False
+            elif kd == MIRROR:
+                k2 = 2.0 * (w0 * f0 + w1 * f1 + w2 * f2)
+                dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * f0, w1 - k2 * f1, w2 - k2 * f2
+                if keep_diff:
+                    _reflect_differentials(diff, i, f0, f1, f2)
+            elif kd == DIELECTRIC:  # reflect with probability F, else refract
+                entering = cos_n < 0
+                e0, e1, e2 = (n0, n1, n2) if entering else (-n0, -n1, -n2)
+                eta = 1.0 / ior[surf] if entering else ior[surf]
+                cos_i = -(w0 * e0 + w1 * e1 + w2 * e2)
+                sin2_t = eta * eta * max(0.0, 1.0 - cos_i * cos_i)
+                cos_t = math.sqrt(max(0.0, 1.0 - sin2_t))
+                if sin2_t >= 1.0:
+                    f = 1.0
+                else:
+                    rs = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
+                    rp = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
+                    f = 0.5 * (rs * rs + rp * rp)
+                    if math.isnan(f):
+                        f = 1.0
+                if u[i, 4] >= f:
+                    cross = True
+                    k2 = eta * cos_i - cos_t
+                    x0, x1, x2 = eta * w0 + k2 * e0, eta * w1 + k2 * e1, eta * w2 + k2 * e2
+                    norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                    dirs[i, 0], dirs[i, 1], dirs[i, 2] = x0 / norm, x1 / norm, x2 / norm
+                    if keep_diff:
+                        if cos_t > 0.0:
+                            _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2)
+                        else:  # at the critical angle the refracted spread is unbounded
+                            coherent[i] = False
+                else:
+                    k2 = 2.0 * (w0 * e0 + w1 * e1 + w2 * e2)
+                    dirs[i, 0], dirs[i, 1], dirs[i, 2] = w0 - k2 * e0, w1 - k2 * e1, w2 - k2 * e2
+                    if keep_diff:
+                        _reflect_differentials(diff, i, e0, e1, e2)
+            # Crossing puts the path on the far side of the surface.
+            side = -eps if cross else eps
+            pos[i, 0], pos[i, 1], pos[i, 2] = h0 + f0 * side, h1 + f1 * side, h2 + f2 * side
+            state[i] = CROSSED_NULL if kd == NULL else COLLIDED
+            crossed[i] = cross
+            to_front[i] = cos_n > 0
+        else:
+            crossed[i] = False
+        # Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play
+        # Russian roulette on the throughput relative to the emitted power.
+        live = state[i] != ESCAPED
         if state[i] == COLLIDED:
             bounce[i] += 1
             if bounce[i] > max_bounces:
                 for c in range(3):
-                    _book(ledger, chunk, L_TRUNCATED, c, power[i, c])
+                    _book(ledger, block, L_TRUNCATED, c, power[i, c])
                 live = False
             elif bounce[i] >= roulette_after:
                 pmax = max(power[i, 0], max(power[i, 1], power[i, 2]))
@@ -541,16 +565,19 @@ def roulette_step(lo, hi, chunk, power, bounce, initial_max, u, state, max_bounc
                 q = 0.0 if math.isnan(q) else min(max(q, 0.0), 1.0)
                 if u[i, 5] >= q:
                     for c in range(3):
-                        _book(ledger, chunk, L_ROULETTE, c, power[i, c])
+                        _book(ledger, block, L_ROULETTE, c, power[i, c])
                     live = False
                 elif q < 1.0:
                     for c in range(3):
                         old = power[i, c]
                         power[i, c] = old / q
-                        _book(ledger, chunk, L_ROULETTE, c, -(power[i, c] - old))
-        if live:
-            live = power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0
-        alive[i] = live
+                        _book(ledger, block, L_ROULETTE, c, -(power[i, c] - old))
+        alive[i] = live and (power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0)
+    if phase != STEP_FLIGHT:
+        # Crossing a surface puts the path in the medium on its far side.
+        cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
+                    back_medium, box_of, has_box, box_min, box_max, medium)
+    return nb - beam_row - lo, np_ - lo, nph - lo, cracked
 
 
 @_jit

@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,10 +49,12 @@ log = logging.getLogger(__name__)
 
 ROULETTE_AFTER = 3  # scattering events before Russian roulette may end a path
 MAX_STEPS = 100_000  # wavefront steps per pass; only a path stuck between surfaces gets here
-# Paths per range of a wavefront step. Ranges are the unit of work of the threads, and each
-# has its own row of the energy ledger, so a fixed size makes the sums (and everything
-# else) the same whatever the number of threads.
-CHUNK = 8192
+# A step's paths are cut into one range per thread, each a whole number of the ledger's
+# blocks (kernels.LEDGER_BLOCK paths, each block its own row of the energy ledger), so the
+# sums, and everything else, are the same whatever the number of threads. A range is at
+# least MIN_RANGE paths: handing a range to another thread costs about what a few hundred
+# paths' work does.
+MIN_RANGE = 1024
 THREADS_ENV = "BEAMVIZ_SHOOTER_THREADS"
 
 
@@ -61,6 +63,73 @@ def shooter_threads() -> int:
     CPU core. The result does not depend on it."""
     value = os.environ.get(THREADS_ENV, "")
     return max(1, int(value)) if value.strip() else max(1, os.cpu_count() or 1)
+
+
+_pools: dict[int, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The process's pool of `workers` threads, started on first use and kept: a pass at
+    10⁴ paths takes about 10 ms, and starting threads for each would cost a tenth of it."""
+    with _pools_lock:
+        if workers not in _pools:
+            _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix="beamviz-shooter")
+        return _pools[workers]
+
+
+def _ranges(n: int, threads: int) -> list[tuple[int, int]]:
+    """The ranges [lo, hi) a step of n paths is cut into: up to `threads`, of at least
+    MIN_RANGE paths, starting at multiples of kernels.LEDGER_BLOCK."""
+    blocks = -(-n // kernels.LEDGER_BLOCK)
+    parts = max(1, min(threads, n // MIN_RANGE, blocks))
+    cuts = [blocks * k // parts * kernels.LEDGER_BLOCK for k in range(parts)]
+    return list(zip(cuts, [*cuts[1:], n], strict=True))
+
+
+class _Team:
+    """This thread and `pool`'s (none for one thread) run the ranges of a step."""
+
+    def __init__(self, pool: ThreadPoolExecutor | None) -> None:
+        self.pool = pool
+
+    def run(self, fn, ranges) -> list:
+        """fn on every range, each in its own thread (the last in this one); the results
+        in range order."""
+        if self.pool is None or len(ranges) <= 1:
+            return [fn(r) for r in ranges]
+        futures = [self.pool.submit(fn, r) for r in ranges[:-1]]
+        last = fn(ranges[-1])
+        return [f.result() for f in futures] + [last]
+
+
+class _Streams:
+    """The pass's generator, drawn from by ranges in parallel: `split(ranges, width)` gives
+    each range [lo, hi) of a draw of (n, width) numbers a generator that yields that
+    range's rows, rows lo·width on of the numbers `rng.random((n, width))` would give (the
+    first range's is `rng` itself: PCG64 makes one double of each 64-bit output, and
+    `advance` skips outputs), then `rng` stands where that draw would have left it. So
+    each thread draws its own range's numbers, and the stream is the same as one draw."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._spare: list[np.random.Generator] = []
+
+    def split(self, ranges, width: int) -> list[np.random.Generator]:
+        if len(ranges) == 1:
+            return [self.rng]
+        while len(self._spare) < len(ranges) - 1:
+            self._spare.append(np.random.Generator(np.random.PCG64()))
+        start = self.rng.bit_generator.state
+        for gen, (lo, _) in zip(self._spare, ranges[1:], strict=False):
+            gen.bit_generator.state = start
+            gen.bit_generator.advance(width * lo)
+        return [self.rng, *self._spare[:len(ranges) - 1]]
+
+    def done(self, ranges, width: int) -> None:
+        """After the ranges' draws: `rng` past all of them (it drew the first range's)."""
+        if len(ranges) > 1:
+            self.rng.bit_generator.advance(width * (ranges[-1][1] - ranges[0][1]))
 
 
 @dataclass
@@ -96,11 +165,13 @@ class ShotPass:
 
 
 class _Paths:
-    """Structure of arrays for the live light paths of a wavefront; `diff` (N, 12) and
-    `coherent` (N,) are their photon differentials (no rows without adaptive widths)."""
+    """Structure of arrays for the light paths of a wavefront: the live ones are its first
+    `n` rows. `diff` (N, 12) and `coherent` (N,) are their photon differentials (no rows
+    without adaptive widths)."""
 
     def __init__(self, origin, direction, power, medium, diff) -> None:
         n = len(origin)
+        self.n = n
         self.diff = diff
         self.coherent = np.ones(len(diff), bool)
         self.pos = origin
@@ -114,16 +185,14 @@ class _Paths:
         self.initial_max = np.maximum(np.maximum(power[:, 0], power[:, 1]), power[:, 2])
 
     def keep(self, mask: np.ndarray) -> None:
-        """Keep the paths where `mask` is set, in order: compacted in place, so the arrays
-        become views of their first rows."""
-        n = kernels.compact(mask, self.pos, self.dir, self.power, self.medium, self.bounce,
-                            self.path, self.initial_max, self.diff, self.coherent)
-        rows = ("pos", "dir", "power", "medium", "bounce", "path", "initial_max")
-        for name in (*rows, "diff", "coherent") if len(self.coherent) else rows:
-            setattr(self, name, getattr(self, name)[:n])
+        """Keep the live paths where `mask` (n,) is set, in order: compacted in place, to
+        the first rows."""
+        self.n = kernels.compact(mask, self.pos, self.dir, self.power, self.medium,
+                                 self.bounce, self.path, self.initial_max, self.diff,
+                                 self.coherent)
 
     def __len__(self) -> int:
-        return len(self.pos)
+        return self.n
 
 
 class _StepOutputs:
@@ -141,7 +210,7 @@ class _StepOutputs:
         self.photon = columns(n if store_photons else 0, "vvvvii")
 
     def collect(self, ranges, counts, points: list, photons: list) -> None:
-        for (_, lo, _), (_, n_points, n_photons) in zip(ranges, counts, strict=True):
+        for (lo, _), (_, n_points, n_photons, _) in zip(ranges, counts, strict=True):
             if n_points:
                 points.append(PointBatch.build(*(col[lo:lo + n_points] for col in self.point)))
             if n_photons:
@@ -151,29 +220,32 @@ class _StepOutputs:
 
 class _BeamRecords:
     """The pass's beams, written by the kernels straight into `BEAM_DTYPE` records (through
-    the fields' views). A step's range [lo, hi) writes from row `size + lo` on (a path stores
-    at most one beam per step); `close_gaps` then moves each range's beams down behind the
-    previous range's, in range order. Rows past `size` are never read: the untouched ones
-    cost no memory, so the first guess of the size can be generous."""
+    the fields' views, `columns`). A step's range [lo, hi) writes from row `size + lo` on (a
+    path stores at most one beam per step); `close_gaps` then moves each range's beams down
+    behind the previous range's, in range order. Rows past `size` are never read: the
+    untouched ones cost no memory, so the first guess of the size can be generous."""
 
     def __init__(self, rows: int) -> None:
-        self.records = np.empty(rows, BEAM_DTYPE)
+        self._use(np.empty(rows, BEAM_DTYPE))
         self.size = 0
 
-    def step(self, n: int) -> tuple[np.ndarray, ...]:
-        """Room for n more beams: the columns the kernels write, from row `size` on."""
+    def _use(self, records: np.ndarray) -> None:
+        self.records = records
+        self.columns = tuple(records[name] for name in BEAM_DTYPE.names)
+
+    def reserve(self, n: int) -> int:
+        """Room for n more beams in `columns`, from the row it returns (`size`) on."""
         if self.size + n > len(self.records):
             grown = np.empty(max(2 * len(self.records), self.size + n), BEAM_DTYPE)
             grown[:self.size] = self.records[:self.size]
-            self.records = grown
-        rows = self.records[self.size:self.size + n]
-        return tuple(rows[name] for name in BEAM_DTYPE.names)
+            self._use(grown)
+        return self.size
 
     def close_gaps(self, ranges, counts) -> None:
         raw = self.records.view(np.uint8)
         width = BEAM_DTYPE.itemsize
         base = self.size
-        for (_, lo, _), (n_beams, *_) in zip(ranges, counts, strict=True):
+        for (lo, _), (n_beams, *_) in zip(ranges, counts, strict=True):
             if n_beams and lo:  # numpy copies overlapping rows as if through a buffer
                 src, dst = (base + lo) * width, self.size * width
                 raw[dst:dst + n_beams * width] = raw[src:src + n_beams * width]
@@ -208,23 +280,19 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
     rng = pass_rng(settings.seed, pass_index, STREAM_SHOOT)
-    threads = shooter_threads() if threads is None else threads
-    with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
-        return _shoot(prepared, pass_index, n_paths, rng, pool, store_points,
-                      store_surface_photons, store_beams)
+    threads = max(1, shooter_threads() if threads is None else threads)
+    team = _Team(_pool(threads - 1) if threads > 1 else None)
+    return _shoot(prepared, pass_index, n_paths, rng, team, threads, store_points,
+                  store_surface_photons, store_beams)
 
 
 def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.random.Generator,
-           pool: ThreadPoolExecutor | None, store_points: bool, store_surface_photons: bool,
+           team: _Team, threads: int, store_points: bool, store_surface_photons: bool,
            store_beams: bool) -> ShotPass:
-    """`shoot_pass` with its generator made and its threads started (`pool`: none for
-    one thread)."""
+    """`shoot_pass` with its generator made and its threads (`team`) found."""
     settings = prepared.settings
-
-    def run(fn, ranges):  # the ranges in threads; results in range order
-        return list(pool.map(fn, ranges)) if pool is not None else [fn(r) for r in ranges]
-
-    emission = sample_emission(prepared.lights, rng, n_paths, run=run)
+    emission = sample_emission(prepared.lights, rng, n_paths,
+                               run=lambda fn, ranges: team.run(fn, ranges))
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
     ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
@@ -235,134 +303,112 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     width_min, width_max = adaptive_width_range(settings)
     paths = _Paths(emission.origin, emission.direction, emission.power, emission.medium, diff)
     mtab = prepared.media
-    sigma_t = np.ascontiguousarray(mtab.sigma_t, float)
-    sigma_s = np.ascontiguousarray(mtab.sigma_s, float)
-    grey = np.ascontiguousarray(mtab.grey, bool)
-    scatters = np.ascontiguousarray(mtab.scatters, bool)
-    g = np.ascontiguousarray(mtab.g, float)
-    heterogeneous = np.ascontiguousarray(mtab.heterogeneous, bool)
-    bound_min = np.ascontiguousarray(mtab.bound_min, float)
-    bound_max = np.ascontiguousarray(mtab.bound_max, float)
     stab = prepared.surfaces
-    kind = np.ascontiguousarray(stab.kind, np.int64)
-    albedo = np.ascontiguousarray(stab.albedo, float)
-    ior = np.ascontiguousarray(stab.ior, float)
-    triangle_surface = np.ascontiguousarray(prepared.triangle_surface, np.int64)
-    triangle_normal = np.ascontiguousarray(prepared.triangle_normal, float)
-    triangles = np.ascontiguousarray(prepared.triangles, float)
-    vertex_normal = np.ascontiguousarray(prepared.vertex_normal, float)
-    eps = prepared.ray_epsilon
-    # What PreparedScene.medium_across reads, for kernels.cross_media.
-    front_medium = np.ascontiguousarray(stab.front_medium, np.int64)
-    back_medium = np.ascontiguousarray(stab.back_medium, np.int64)
-    box_of = np.ascontiguousarray(stab.box_of, np.int64)
     boxes = [md.box for md in prepared.scene.media]
-    has_box = np.array([box is not None for box in boxes], bool)
-    box_min = np.array([box.min if box is not None else (0, 0, 0) for box in boxes],
-                       float).reshape(-1, 3)
-    box_max = np.array([box.max if box is not None else (0, 0, 0) for box in boxes],
-                       float).reshape(-1, 3)
+    heterogeneous = np.ascontiguousarray(mtab.heterogeneous, bool)
+    eps = prepared.ray_epsilon
+    # What kernels.step reads of the scene, in its order (the media, the surfaces, and what
+    # PreparedScene.medium_across reads).
+    scene = (
+        np.ascontiguousarray(mtab.sigma_t, float), np.ascontiguousarray(mtab.sigma_s, float),
+        np.ascontiguousarray(mtab.grey, bool), np.ascontiguousarray(mtab.scatters, bool),
+        np.ascontiguousarray(mtab.g, float), heterogeneous,
+        np.ascontiguousarray(mtab.bound_min, float), np.ascontiguousarray(mtab.bound_max, float),
+        np.ascontiguousarray(prepared.triangle_surface, np.int64),
+        np.ascontiguousarray(prepared.triangle_normal, float),
+        np.ascontiguousarray(prepared.triangles, float),
+        np.ascontiguousarray(prepared.vertex_normal, float),
+        np.ascontiguousarray(stab.kind, np.int64), np.ascontiguousarray(stab.albedo, float),
+        np.ascontiguousarray(stab.ior, float),
+        np.ascontiguousarray(stab.front_medium, np.int64),
+        np.ascontiguousarray(stab.back_medium, np.int64),
+        np.ascontiguousarray(stab.box_of, np.int64),
+        np.array([box is not None for box in boxes], bool),
+        np.array([box.min if box is not None else (0, 0, 0) for box in boxes],
+                 float).reshape(-1, 3),
+        np.array([box.max if box is not None else (0, 0, 0) for box in boxes],
+                 float).reshape(-1, 3),
+        eps, store_beams, store_points, store_surface_photons, adaptive, settings.radius,
+        width_min, width_max, settings.max_bounces, ROULETTE_AFTER)
     # A spotlight_fog path leaves 2.6 beams; more only costs a growth.
     beams = _BeamRecords(4 * n_paths if store_beams else 0)
     out = _StepOutputs(n_paths, store_points, store_surface_photons)
     # Each step's work arrays, sized for the first (the wavefront only shrinks).
     u_rows = np.empty((n_paths, 6))
-    t_rows, end_rows, d_rows = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
-    tri_rows, state_rows = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
-    leaked_rows, grid_rows, crossed_rows, to_front_rows, alive_rows = (
-        np.empty(n_paths, bool) for _ in range(5))
+    t, end, d = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
+    tri, state = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
+    leaked, grid, alive, crossed, to_front = (np.empty(n_paths, bool) for _ in range(5))
+    # What kernels.step reads and writes of the paths, in its order.
+    rows = (paths.pos, paths.dir, paths.power, paths.medium, paths.bounce, paths.path,
+            paths.initial_max, paths.diff, paths.coherent, t, tri, u_rows, end, d, leaked,
+            grid, state, alive, crossed, to_front)
     points: list[PointBatch] = []
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
     leaked_paths = 0
+    engine = prepared.engine
+    pos, dirs, med = paths.pos, paths.dir, paths.medium
 
-    def start(fn, ranges):  # the ranges in threads, started; what it returns waits for them
-        if pool is None:
-            for r in ranges:
-                fn(r)
-            return lambda: None
-        futures = [pool.submit(fn, r) for r in ranges]
-        return lambda: [f.result() for f in futures]
+    streams = _Streams(rng)
+
+    def cast(r, gen):
+        """Range r's casts, and its rows of the step's numbers rng.random((n, 6)) (they
+        do not depend on the casts: drawn while Embree runs, the draw would only wait)."""
+        lo, hi = r
+        gen.random(out=u_rows[lo:hi])
+        t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
 
     # Without grid media no path is delta-tracked between a range's free flight and its
-    # move, so the flight runs in the same range as the move.
+    # move, so the flight runs in the same sweep as the move.
     grid_media = bool(heterogeneous.any())
+    phase = kernels.STEP_MOVE if grid_media else kernels.STEP_WHOLE
 
     for _ in range(MAX_STEPS):
-        n = len(paths)
+        n = paths.n
         if n == 0:
             break
-        ranges = [(c, lo, min(lo + CHUNK, n)) for c, lo in enumerate(range(0, n, CHUNK))]
-        pos, dirs, power, med = paths.pos, paths.dir, paths.power, paths.medium
-        t, tri, end, d = t_rows[:n], tri_rows[:n], end_rows[:n], d_rows[:n]
-        leaked, grid = leaked_rows[:n], grid_rows[:n]
+        ranges = _ranges(n, threads)
+        ledger_rows = np.zeros((-(-n // kernels.LEDGER_BLOCK), 10, 3))
+        beam_row = beams.reserve(n if store_beams else 0)
 
-        def cast(r, t=t, tri=tri, pos=pos, dirs=dirs):
-            _, lo, hi = r
-            t[lo:hi], tri[lo:hi] = prepared.engine.intersect(pos[lo:hi], dirs[lo:hi])
+        def move(r, ledger_rows=ledger_rows, beam_row=beam_row, phase=phase):
+            return kernels.step(r[0], r[1], phase, *rows, *scene, ledger_rows, beam_row,
+                                *beams.columns, *out.point, *out.photon)
 
-        # The casts draw no random numbers: they run while this thread draws the step's.
-        casts = start(cast, ranges)
-        u = rng.random(out=u_rows[:n])  # the numbers of rng.random((n, 6))
-        casts()
+        def cast_move(job, move=move):
+            cast(*job)
+            return move(job[0])
 
-        def flight(r, t=t, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos, dirs=dirs,
-                   med=med):
-            _, lo, hi = r
-            kernels.flight(lo, hi, pos, dirs, med, t, u, sigma_t, grey, heterogeneous,
-                           bound_min, bound_max, eps, end, d, leaked, grid)
+        def cast_flight(job, move=move):
+            cast(*job)
+            move(job[0], phase=kernels.STEP_FLIGHT)
 
+        jobs = list(zip(ranges, streams.split(ranges, 6), strict=True))
         if grid_media:
-            run(flight, ranges)
-            if grid.any():
+            team.run(cast_flight, jobs)
+            streams.done(ranges, 6)
+            in_grid = grid[:n]
+            if in_grid.any():
                 # In grid media the beam is short, ending at the delta-tracked collision,
                 # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
-                d[grid] = delta_track(mtab, med[grid], pos[grid], dirs[grid], end[grid],
-                                      rng, tally)
-        ledger_rows = np.zeros((len(ranges), 10, 3))
-        state, alive = state_rows[:n], alive_rows[:n]
-        crossed, to_front = crossed_rows[:n], to_front_rows[:n]
-        beam_columns = beams.step(n if store_beams else 0)
-
-        def move(r, t=t, tri=tri, end=end, d=d, leaked=leaked, grid=grid, u=u, pos=pos,
-                 dirs=dirs, power=power, med=med, state=state, crossed=crossed,
-                 to_front=to_front, alive=alive, ledger_rows=ledger_rows,
-                 beam_columns=beam_columns, flight=flight):
-            c, lo, hi = r
-            if not grid_media:
-                flight(r)
-            counts = kernels.medium_step(
-                lo, hi, c, pos, dirs, power, med, paths.bounce, paths.path, t, tri, u,
-                end, d, grid, leaked, sigma_t, sigma_s, grey, scatters, g, store_beams,
-                store_points, adaptive, paths.diff, paths.coherent, settings.radius,
-                width_min, width_max, state, ledger_rows, *beam_columns, *out.point)
-            n_photons = kernels.surface_step(
-                lo, hi, c, pos, dirs, power, paths.bounce, t, tri, u, state,
-                triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo,
-                ior, eps, store_surface_photons, adaptive, paths.diff, paths.coherent, crossed,
-                to_front, ledger_rows, *out.photon)
-            # Crossing a surface puts the path in the medium on its far side.
-            kernels.cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos,
-                                front_medium, back_medium, box_of, has_box, box_min,
-                                box_max, med)
-            kernels.roulette_step(lo, hi, c, power, paths.bounce, paths.initial_max, u,
-                                  state, settings.max_bounces, ROULETTE_AFTER,
-                                  ledger_rows, alive)
-            return (*counts, n_photons)
-
-        counts = run(move, ranges)
+                d[:n][in_grid] = delta_track(mtab, med[:n][in_grid], pos[:n][in_grid],
+                                             dirs[:n][in_grid], end[:n][in_grid], rng, tally)
+            counts = team.run(move, ranges)
+        else:
+            counts = team.run(cast_move, jobs)
+            streams.done(ranges, 6)
         beams.close_gaps(ranges, counts)
         out.collect(ranges, counts, points, photons)
-        rows = ledger_rows.sum(axis=0)
-        _book(ledger, rows[:5] + rows[5:])
+        sums = ledger_rows.sum(axis=0)
+        _book(ledger, sums[:5] + sums[5:])
 
         # A medium always ends at a surface inside its bounds. A path that went past
         # them first (no hit at all, or the next hit outside) has left through a crack
         # in the geometry, and its medium id is stale: its segment in the medium ended
         # at the bounds, and past them it goes on in whatever medium is there (never
         # the old one).
-        cracked = np.flatnonzero(state == kernels.CRACKED)
-        if len(cracked):
+        if any(c[3] for c in counts):
+            cracked = np.flatnonzero(state[:n] == kernels.CRACKED)
             leaked_paths += len(cracked)
             past = pos[cracked] + dirs[cracked] * (end[cracked, None] + eps)
             found = prepared.medium_at(past)
@@ -370,13 +416,13 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             med[cracked] = np.where(found == med[cracked], VACUUM, found)
             if adaptive:  # moved past no surface: the widths fall back to r_1
                 paths.coherent[cracked] = False
-        paths.keep(alive)
+        paths.keep(alive[:n])
     else:
-        ledger.truncated += paths.power.sum(axis=0)
+        ledger.truncated += paths.power[:paths.n].sum(axis=0)
         log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
-                    pass_index, len(paths), MAX_STEPS)
+                    pass_index, paths.n, MAX_STEPS)
 
-    batch = BeamBatch.from_records(beams.data(), run=run)
+    batch = BeamBatch.from_records(beams.data(), run=team.run)
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)

@@ -11,7 +11,7 @@ import numpy as np
 from beamviz.output.exr import read_exr
 from beamviz.scene.load import load_scene
 from beamviz.scene.prepare import prepare
-from beamviz.shoot.shooter import CHUNK, THREADS_ENV, shoot_pass, shooter_threads
+from beamviz.shoot.shooter import MIN_RANGE, THREADS_ENV, shoot_pass, shooter_threads
 from tests.scenes import fog_box
 
 
@@ -51,12 +51,13 @@ def test_skipping_beams_leaves_the_points_and_the_ledger_unchanged():
 
 
 def test_shooter_output_is_bit_identical_for_any_thread_count():
-    # Several ranges per step (CHUNK paths each) and every kind of event: glass, mirror and
-    # diffuse surfaces, media, grid media, points and surface photons.
+    # Several ranges per step (one per thread, of at least MIN_RANGE paths) and every kind of
+    # event: glass, mirror and diffuse surfaces, media, grid media, points and surface
+    # photons.
     for scene in ("scenes/caustic_box.toml", "scenes/smoke_shaft.toml",
                   "scenes/spotlight_fog.toml"):
         prepared = prepare(load_scene(scene))
-        shots = [shoot_pass(prepared, 3, 3 * CHUNK + 17, store_points=True,
+        shots = [shoot_pass(prepared, 3, 24 * MIN_RANGE + 17, store_points=True,
                             store_surface_photons=True, threads=threads)
                  for threads in (1, 2, 3)]
         for shot in shots[1:]:

@@ -1,13 +1,17 @@
-"""The shooter's pass-level beam records: each step's ranges closed up in order, and growth."""
+"""The shooter's pass-level beam records (each step's ranges closed up in order, and growth),
+its ranges and its split random draws."""
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
 from beamviz.beams import BEAM_DTYPE
 from beamviz.scene.prepare import prepare
-from beamviz.shoot import shooter
-from beamviz.shoot.shooter import _BeamRecords
+from beamviz.shoot import kernels, shooter
+from beamviz.shoot.rng import pass_rng
+from beamviz.shoot.shooter import MIN_RANGE, _BeamRecords, _ranges, _Streams
 from tests.scenes import fog_box
 
 
@@ -27,12 +31,12 @@ def test_ranges_close_up_in_order_and_the_buffer_grows():
     expected = []
     for tag, n, counts in ((1000, 9, (3, 0, 2)), (2000, 25, (5, 4, 1, 3)), (3000, 2, (1,))):
         width = -(-n // len(counts))
-        ranges = [(c, c * width, min(n, (c + 1) * width)) for c in range(len(counts))]
-        columns = records.step(n)
-        for (_, lo, _), k in zip(ranges, counts, strict=True):
-            _fill(columns, range(lo, lo + k), tag)
+        ranges = [(c * width, min(n, (c + 1) * width)) for c in range(len(counts))]
+        base = records.reserve(n)
+        for (lo, _), k in zip(ranges, counts, strict=True):
+            _fill(records.columns, range(base + lo, base + lo + k), tag - base)
             expected += [tag + lo + j for j in range(k)]
-        records.close_gaps(ranges, [(k, 0, 0) for k in counts])
+        records.close_gaps(ranges, [(k, 0, 0, 0) for k in counts])
     data = records.data()
     assert data.dtype == BEAM_DTYPE and len(data) == len(expected)
     assert list(data["path"]) == expected
@@ -53,3 +57,35 @@ def test_a_pass_that_outgrows_the_first_guess_gives_the_same_beams(monkeypatch):
     monkeypatch.setattr(_BeamRecords, "__init__", tiny)
     grown = shooter.shoot_pass(prepared, 2, 500).beams
     assert grown.data.tobytes() == roomy.data.tobytes()
+
+
+def test_ranges_cover_the_step_in_whole_ledger_blocks():
+    for n in (1, 255, 256, MIN_RANGE - 1, 2 * MIN_RANGE, 10_000, 100_003):
+        for threads in (1, 2, 3, 16):
+            ranges = _ranges(n, threads)
+            assert ranges[0][0] == 0 and ranges[-1][1] == n
+            assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
+            assert all(lo % kernels.LEDGER_BLOCK == 0 and hi > lo for lo, hi in ranges)
+            assert len(ranges) <= threads
+            assert len(ranges) == 1 or min(hi - lo for lo, hi in ranges) >= MIN_RANGE // 2
+
+
+def test_split_draws_are_one_draw():
+    """Each range draws its own rows of a step's numbers; together they are one draw, and
+    the generator goes on from where that draw leaves it."""
+    one = pass_rng(4, 2)
+    one.random(11)
+    expected = one.random((5000, 6))
+    after = one.random(3)
+    split = pass_rng(4, 2)
+    split.random(11)
+    streams = _Streams(split)
+    for ranges in ([(0, 5000)], [(0, 2048), (2048, 5000)], [(0, 1024), (1024, 2048), (2048, 5000)]):
+        got = np.empty((5000, 6))
+        first = split.bit_generator.state
+        for (lo, hi), gen in reversed(list(zip(ranges, streams.split(ranges, 6), strict=True))):
+            gen.random(out=got[lo:hi])
+        streams.done(ranges, 6)
+        assert np.array_equal(got, expected)
+        assert np.array_equal(split.random(3), after)
+        split.bit_generator.state = first
