@@ -12,8 +12,9 @@ import numpy as np
 
 from beamviz.scene.prepare import LightTable
 from beamviz.shoot import kernels
+from beamviz.shoot.rng import SplitDraws
 
-RANGE = 16384  # paths per call of the kernel
+RANGE = 16384  # paths per call of the kernel, where the caller gives no ranges
 
 
 @dataclass(frozen=True)
@@ -35,16 +36,19 @@ def light_probabilities(lights: LightTable) -> np.ndarray:
 
 
 def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
-                    run=None) -> Emission:
+                    run=None, ranges: list[tuple[int, int]] | None = None,
+                    streams: SplitDraws | None = None) -> Emission:
     """Sample n light path starts (all three light kinds; the per-path work is
     `kernels.emit`). `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the
-    paths (a thread pool's map, say); the starts do not depend on it."""
+    paths (a thread pool's map, say), `ranges` (default: RANGE paths each), and each range
+    draws its own random numbers (`streams`, over `rng`); the starts do not depend on
+    them."""
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
         return Emission(z, z, z, np.zeros(0, np.int64), np.zeros(0, np.int64))
     which = rng.choice(lights.count, size=n, p=prob)
-    u = rng.random((n, 3))
+    u = np.empty((n, 3))
     origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     medium = np.empty(n, np.int64)
     table = (np.ascontiguousarray(lights.kind, np.int64),
@@ -55,13 +59,19 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
              np.ascontiguousarray(lights.power, float), prob,
              np.ascontiguousarray(lights.medium, np.int64))
 
-    def fill(r):
-        kernels.emit(r[0], r[1], which, u, *table, origin, direction, power, medium)
+    def fill(job):  # the numbers of rng.random((n, 3)), each range's drawn by its thread
+        (lo, hi), gen = job
+        gen.random(out=u[lo:hi])
+        kernels.emit(lo, hi, which, u, *table, origin, direction, power, medium)
 
-    ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
+    if ranges is None:
+        ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
+    streams = SplitDraws(rng) if streams is None else streams
+    jobs = list(zip(ranges, streams.split(ranges, 3), strict=True))
     if run is None:
-        for r in ranges:
-            fill(r)
+        for job in jobs:
+            fill(job)
     else:
-        run(fill, ranges)
+        run(fill, jobs)
+    streams.done(ranges, 3)
     return Emission(origin, direction, power, medium, which)

@@ -42,7 +42,7 @@ from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import STREAM_SHOOT, pass_rng
+from beamviz.shoot.rng import STREAM_SHOOT, SplitDraws, pass_rng
 from beamviz.shoot.tracking import delta_track
 
 log = logging.getLogger(__name__)
@@ -101,35 +101,6 @@ class _Team:
         futures = [self.pool.submit(fn, r) for r in ranges[:-1]]
         last = fn(ranges[-1])
         return [f.result() for f in futures] + [last]
-
-
-class _Streams:
-    """The pass's generator, drawn from by ranges in parallel: `split(ranges, width)` gives
-    each range [lo, hi) of a draw of (n, width) numbers a generator that yields that
-    range's rows, rows lo·width on of the numbers `rng.random((n, width))` would give (the
-    first range's is `rng` itself: PCG64 makes one double of each 64-bit output, and
-    `advance` skips outputs), then `rng` stands where that draw would have left it. So
-    each thread draws its own range's numbers, and the stream is the same as one draw."""
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-        self._spare: list[np.random.Generator] = []
-
-    def split(self, ranges, width: int) -> list[np.random.Generator]:
-        if len(ranges) == 1:
-            return [self.rng]
-        while len(self._spare) < len(ranges) - 1:
-            self._spare.append(np.random.Generator(np.random.PCG64()))
-        start = self.rng.bit_generator.state
-        for gen, (lo, _) in zip(self._spare, ranges[1:], strict=False):
-            gen.bit_generator.state = start
-            gen.bit_generator.advance(width * lo)
-        return [self.rng, *self._spare[:len(ranges) - 1]]
-
-    def done(self, ranges, width: int) -> None:
-        """After the ranges' draws: `rng` past all of them (it drew the first range's)."""
-        if len(ranges) > 1:
-            self.rng.bit_generator.advance(width * (ranges[-1][1] - ranges[0][1]))
 
 
 @dataclass
@@ -291,8 +262,9 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
            store_beams: bool) -> ShotPass:
     """`shoot_pass` with its generator made and its threads (`team`) found."""
     settings = prepared.settings
-    emission = sample_emission(prepared.lights, rng, n_paths,
-                               run=lambda fn, ranges: team.run(fn, ranges))
+    streams = SplitDraws(rng)
+    emission = sample_emission(prepared.lights, rng, n_paths, run=team.run,
+                               ranges=_ranges(n_paths, threads), streams=streams)
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
     ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
@@ -349,7 +321,6 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 
-    streams = _Streams(rng)
 
     def cast(r, gen):
         """Range r's casts, and its rows of the step's numbers rng.random((n, 6)) (they
@@ -422,7 +393,13 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
                     pass_index, paths.n, MAX_STEPS)
 
-    batch = BeamBatch.from_records(beams.data(), run=team.run)
+    # The firewall, over one range of the records per thread: the records themselves where
+    # every range kept all of its own.
+    records = beams.data()
+    parts = _ranges(len(records), threads) if len(records) else []
+    screened = team.run(lambda r: BeamBatch.from_records(records[r[0]:r[1]]), parts)
+    kept_all = all(len(part) == hi - lo for part, (lo, hi) in zip(screened, parts, strict=True))
+    batch = BeamBatch(records) if kept_all else BeamBatch.concatenate(screened)
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)

@@ -10,8 +10,8 @@ import numpy as np
 from beamviz.beams import BEAM_DTYPE
 from beamviz.scene.prepare import prepare
 from beamviz.shoot import kernels, shooter
-from beamviz.shoot.rng import pass_rng
-from beamviz.shoot.shooter import MIN_RANGE, _BeamRecords, _ranges, _Streams
+from beamviz.shoot.rng import SplitDraws, pass_rng
+from beamviz.shoot.shooter import MIN_RANGE, _BeamRecords, _ranges
 from tests.scenes import fog_box
 
 
@@ -79,7 +79,7 @@ def test_split_draws_are_one_draw():
     after = one.random(3)
     split = pass_rng(4, 2)
     split.random(11)
-    streams = _Streams(split)
+    streams = SplitDraws(split)
     for ranges in ([(0, 5000)], [(0, 2048), (2048, 5000)], [(0, 1024), (1024, 2048), (2048, 5000)]):
         got = np.empty((5000, 6))
         first = split.bit_generator.state
