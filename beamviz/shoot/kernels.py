@@ -245,18 +245,30 @@ def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, 
 
 
 @_jit
-def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
-    """The shading normal of triangle k at point p, as `geometry.interpolate_normals`
-    (clipped barycentric weights, the geometric normal n where the mix is not on its side)."""
-    c = vertex_normal
-    if (c[k, 0, 0] == c[k, 1, 0] == c[k, 2, 0] and c[k, 0, 1] == c[k, 1, 1] == c[k, 2, 1]
-            and c[k, 0, 2] == c[k, 1, 2] == c[k, 2, 2]):
-        if c[k, 0, 0] * n0 + c[k, 0, 1] * n1 + c[k, 0, 2] * n2 <= 0:
+def _corners(triangles, vertex_normal, k):
+    """Triangle k's corners (x0, y0, z0, x1, ..., z2) and vertex normals, as 18 scalars:
+    one basic block, so that the reference counts of the two arrays are pruned (`_slab`)."""
+    return (triangles[k, 0, 0], triangles[k, 0, 1], triangles[k, 0, 2],
+            triangles[k, 1, 0], triangles[k, 1, 1], triangles[k, 1, 2],
+            triangles[k, 2, 0], triangles[k, 2, 1], triangles[k, 2, 2],
+            vertex_normal[k, 0, 0], vertex_normal[k, 0, 1], vertex_normal[k, 0, 2],
+            vertex_normal[k, 1, 0], vertex_normal[k, 1, 1], vertex_normal[k, 1, 2],
+            vertex_normal[k, 2, 0], vertex_normal[k, 2, 1], vertex_normal[k, 2, 2])
+
+
+@_jit
+def _shading_normal(corners, p0, p1, p2, n0, n1, n2):
+    """The shading normal at point p of the triangle of `corners` (`_corners`) and
+    geometric normal n, as `geometry.interpolate_normals` (clipped barycentric weights, the
+    geometric normal where the mix is not on its side)."""
+    (a0, a1, a2, b0, b1, b2, q0, q1, q2,
+     c00, c01, c02, c10, c11, c12, c20, c21, c22) = corners
+    if c00 == c10 == c20 and c01 == c11 == c21 and c02 == c12 == c22:
+        if c00 * n0 + c01 * n1 + c02 * n2 <= 0:
             return n0, n1, n2
-        return c[k, 0, 0], c[k, 0, 1], c[k, 0, 2]
-    a0, a1, a2 = triangles[k, 0, 0], triangles[k, 0, 1], triangles[k, 0, 2]
-    e10, e11, e12 = triangles[k, 1, 0] - a0, triangles[k, 1, 1] - a1, triangles[k, 1, 2] - a2
-    e20, e21, e22 = triangles[k, 2, 0] - a0, triangles[k, 2, 1] - a1, triangles[k, 2, 2] - a2
+        return c00, c01, c02
+    e10, e11, e12 = b0 - a0, b1 - a1, b2 - a2
+    e20, e21, e22 = q0 - a0, q1 - a1, q2 - a2
     v0, v1, v2 = p0 - a0, p1 - a1, p2 - a2
     d00 = e10 * e10 + e11 * e11 + e12 * e12
     d01 = e10 * e20 + e11 * e21 + e12 * e22
@@ -267,9 +279,9 @@ def _shading_normal(triangles, vertex_normal, k, p0, p1, p2, n0, n1, n2):
     w1 = max((d11 * d20 - d01 * d21) / denom, 0.0)
     w2 = max((d00 * d21 - d01 * d20) / denom, 0.0)
     w0 = max(1.0 - w1 - w2, 0.0)
-    m0 = w0 * vertex_normal[k, 0, 0] + w1 * vertex_normal[k, 1, 0] + w2 * vertex_normal[k, 2, 0]
-    m1 = w0 * vertex_normal[k, 0, 1] + w1 * vertex_normal[k, 1, 1] + w2 * vertex_normal[k, 2, 1]
-    m2 = w0 * vertex_normal[k, 0, 2] + w1 * vertex_normal[k, 1, 2] + w2 * vertex_normal[k, 2, 2]
+    m0 = w0 * c00 + w1 * c10 + w2 * c20
+    m1 = w0 * c01 + w1 * c11 + w2 * c21
+    m2 = w0 * c02 + w1 * c12 + w2 * c22
     if m0 * n0 + m1 * n1 + m2 * n2 <= 0:
         return n0, n1, n2
     length = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
@@ -472,7 +484,8 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
             if kd == NULL:
                 cross = True
             elif kd == DIFFUSE:
-                s0, s1, s2 = _shading_normal(triangles, vertex_normal, k, h0, h1, h2, n0, n1, n2)
+                s0, s1, s2 = _shading_normal(_corners(triangles, vertex_normal, k), h0, h1,
+                                             h2, n0, n1, n2)
                 s0, s1, s2 = s0 * sign, s1 * sign, s2 * sign  # on the arrival side, as f
                 # A flat triangle's shading normal is its geometric one, bit for bit, and both
                 # ratios are 1: skipping them keeps flat surfaces' paths what they always were.
