@@ -393,13 +393,9 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
                     pass_index, paths.n, MAX_STEPS)
 
-    # The firewall, over one range of the records per thread: the records themselves where
-    # every range kept all of its own.
-    records = beams.data()
-    parts = _ranges(len(records), threads) if len(records) else []
-    screened = team.run(lambda r: BeamBatch.from_records(records[r[0]:r[1]]), parts)
-    kept_all = all(len(part) == hi - lo for part, (lo, hi) in zip(screened, parts, strict=True))
-    batch = BeamBatch(records) if kept_all else BeamBatch.concatenate(screened)
+    # The firewall in its own ranges of 65 536 records: cutting 26 000 records in two for
+    # two threads made a pass at 10⁴ paths slower (the records are no longer in cache).
+    batch = BeamBatch.from_records(beams.data(), run=team.run)
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
