@@ -55,6 +55,11 @@ MAX_STEPS = 100_000  # wavefront steps per pass; only a path stuck between surfa
 # least MIN_RANGE paths: handing a range to another thread costs about what a few hundred
 # paths' work does.
 MIN_RANGE = 1024
+# The ranges handed to the pool are a little shorter than this thread's (the last): their
+# threads start 50-150 µs after it (a wake-up, on the 2-core VM of BENCHMARKS.md), and 6 %
+# shorter they end at about the same time (10⁴ paths on 2 threads: 6.40 against 6.51 ms a
+# pass, means of six rounds of best-of-15).
+POOL_SHARE = 0.94
 THREADS_ENV = "BEAMVIZ_SHOOTER_THREADS"
 
 
@@ -79,11 +84,12 @@ def _pool(workers: int) -> ThreadPoolExecutor:
 
 
 def _ranges(n: int, threads: int) -> list[tuple[int, int]]:
-    """The ranges [lo, hi) a step of n paths is cut into: up to `threads`, of at least
-    MIN_RANGE paths, starting at multiples of kernels.LEDGER_BLOCK."""
+    """The ranges [lo, hi) a step of n paths is cut into: up to `threads`, of about
+    MIN_RANGE paths or more (the last, this thread's, 1 / POOL_SHARE times the others),
+    starting at multiples of kernels.LEDGER_BLOCK."""
     blocks = -(-n // kernels.LEDGER_BLOCK)
     parts = max(1, min(threads, n // MIN_RANGE, blocks))
-    cuts = [blocks * k // parts * kernels.LEDGER_BLOCK for k in range(parts)]
+    cuts = [int(blocks * k * POOL_SHARE / parts) * kernels.LEDGER_BLOCK for k in range(parts)]
     return list(zip(cuts, [*cuts[1:], n], strict=True))
 
 
