@@ -327,10 +327,9 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 
-
     def cast(r, gen):
-        """Range r's casts, and its rows of the step's numbers rng.random((n, 6)) (they
-        do not depend on the casts: drawn while Embree runs, the draw would only wait)."""
+        """Range r's rows of the step's random numbers (its rows of rng.random((n, 6)),
+        drawn from `gen`: `SplitDraws`), and its casts."""
         lo, hi = r
         gen.random(out=u_rows[lo:hi])
         t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
