@@ -6,7 +6,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from beamviz.gpu.camera_uniforms import pixel_ray_uniforms
+from beamviz.gpu.camera_uniforms import affine_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.instances import InstanceBuffer, SplatPass
 from beamviz.gpu.layouts import BEAM_INSTANCE_DTYPE, attribute_locations, beam_vertex_content
@@ -18,26 +18,6 @@ SURFACE_UNIT, DEPTH_UNIT, DENSITY_UNIT, GRID_DEPTH_UNIT = 0, 1, 2, 3
 COVER_BILLBOARD, COVER_NEAR_PARALLEL = 0, 1  # the pass's two draws (passes/beams.glsl)
 COVER_DEFINES = {"COVER_BILLBOARD": COVER_BILLBOARD, "COVER_NEAR_PARALLEL": COVER_NEAR_PARALLEL}
 COVERS = (COVER_BILLBOARD, COVER_NEAR_PARALLEL)  # in draw order
-
-
-def affine_ray_uniforms(camera: PinholeCamera, jitter: tuple[float, float]) -> dict:
-    """u_ray_base, u_ray_dx, u_ray_dy of passes/beams.glsl: the pixel ray's unnormalised
-    direction as base + x dx + y dy in window coordinates (gl_FragCoord.xy), made in
-    float64 from the same values as common/camera_ray.glsl's pixel_ray. That ray is affine
-    in the window position, lens included (focus d - lens_offset), so the fragment needs
-    two multiply-adds instead of pixel_ray's divisions and lens branch."""
-    u = pixel_ray_uniforms(camera, jitter)
-    forward, right, up = (np.asarray(u[k], np.float64) for k in
-                          ("u_forward", "u_right_scaled", "u_up_scaled"))
-    (jx, jy), (width, height) = u["u_jitter"], u["u_size"]
-    # x = 2 (fx + jx) / W - 1, y = 1 - 2 (H - fy + jy) / H = 2 (fy - jy) / H - 1.
-    base = forward - right - up + (2.0 * jx / width) * right - (2.0 * jy / height) * up
-    dx, dy = (2.0 / width) * right, (2.0 / height) * up
-    focus = u["u_focus_distance"]
-    if focus > 0.0:
-        base = focus * base - np.asarray(u["u_lens_offset"], np.float64)
-        dx, dy = focus * dx, focus * dy
-    return {"u_ray_base": tuple(base), "u_ray_dx": tuple(dx), "u_ray_dy": tuple(dy)}
 
 
 class BeamSplatPass(SplatPass):

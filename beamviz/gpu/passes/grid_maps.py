@@ -13,9 +13,12 @@ their cost grew with the passes as the texels shrink (BENCHMARKS.md "Grid maps o
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import moderngl
 import numpy as np
 
+from beamviz.gpu.camera_uniforms import affine_ray_uniforms
 from beamviz.gpu.grid import GridTextures
 from beamviz.gpu.shaders import ShaderLibrary
 from beamviz.hetero.depth_table import map_samples
@@ -40,22 +43,14 @@ GROUP = 8  # compute work-group side (passes/grid_maps.glsl local_size)
 def camera_map_rays(camera: PinholeCamera, texels: tuple[int, int],
                     jitter: tuple[float, float]) -> dict:
     """u_ray_base, u_ray_da, u_ray_db: the unnormalised direction of camera-map texel (a, b)
-    (b from the top) as base + a da + b db, made in float64. It is
-    `PinholeCamera.directions_at` of the texel's jittered centre, x = (a + 0.5 + jx) W / Wd,
-    y = (b + 0.5 + jy) H / Hd, which is affine in (x, y), lens included."""
+    (b from the top) as base + a da + b db. It is the pixel ray (`affine_ray_uniforms`,
+    affine in the window position, lens included) at the texel's jittered centre, window
+    x = (a + 0.5 + jx) W / Wd and y = H - (b + 0.5 + jy) H / Hd, as `build_map` places it."""
+    u = affine_ray_uniforms(camera, (0.0, 0.0))
+    base, dx, dy = (np.asarray(u[k], float) for k in ("u_ray_base", "u_ray_dx", "u_ray_dy"))
     wd, hd = texels
-    sx = camera.tan_half_fov * camera.aspect
-    sy = camera.tan_half_fov
-    right, up = np.asarray(camera.right, float), np.asarray(camera.up, float)
-    # d(x, y) = forward + (2x/W - 1) sx right + (1 - 2y/H) sy up
-    dx = (2.0 * sx / camera.width) * right
-    dy = (-2.0 * sy / camera.height) * up
-    base = np.asarray(camera.forward, float) - sx * right + sy * up
-    da, db = (camera.width / wd) * dx, (camera.height / hd) * dy
-    base = base + (0.5 + jitter[0]) * da + (0.5 + jitter[1]) * db
-    if camera.lens_radius > 0:
-        base = camera.focus_distance * base - np.asarray(camera.lens_offset, float)
-        da, db = camera.focus_distance * da, camera.focus_distance * db
+    da, db = (camera.width / wd) * dx, -(camera.height / hd) * dy
+    base = base + camera.height * dy + (0.5 + jitter[0]) * da + (0.5 + jitter[1]) * db
     return {"u_ray_base": tuple(base), "u_ray_da": tuple(da), "u_ray_db": tuple(db)}
 
 
@@ -98,12 +93,12 @@ class GridMapPass:
                 light_jitter = tuple(float(x) for x in light_rng.random(2) - 0.5)
                 offsets.append(float(light_rng.random()))
                 mode, scale = light_mode(lights, i)
-                axis, tangent, bitangent = light_frame(lights, i)
-                layouts.append((mode, axis, tangent, bitangent, scale, light_jitter))
+                layout = LightMapLayout(mode, *light_frame(lights, i), scale, 0.0, light_jitter)
+                layouts.append(layout)
                 maps.append((mode, (texels, texels), np.asarray(lights.position[i], float),
-                             {"u_jitter": light_jitter, "u_axis": tuple(axis),
-                              "u_tangent": tuple(tangent), "u_bitangent": tuple(bitangent),
-                              "u_scale": scale}))
+                             {"u_jitter": layout.jitter, "u_axis": tuple(layout.axis),
+                              "u_tangent": tuple(layout.tangent),
+                              "u_bitangent": tuple(layout.bitangent), "u_scale": scale}))
         fars = self._far_distances(maps)
         sigma_t = float(media.sigma_t[grid.medium, 0])
         grid.density.use(0)
@@ -119,10 +114,8 @@ class GridMapPass:
             program.run(-(-size[0] // GROUP), -(-size[1] // GROUP))
         self.ctx.memory_barrier()
         grid.camera_far, grid.camera_jitter = fars[0], jitter
-        grid.light_layouts = tuple(
-            LightMapLayout(mode, axis, tangent, bitangent, scale, far, light_jitter)
-            for (mode, axis, tangent, bitangent, scale, light_jitter), far
-            in zip(layouts, fars[1:], strict=True))
+        grid.light_layouts = tuple(replace(layout, far=far)  # the far distances are now known
+                                   for layout, far in zip(layouts, fars[1:], strict=True))
 
     def _far_distances(self, maps) -> list[float]:
         """Each map's farthest grid exit of its rays (one GPU pass each, one read back)."""
