@@ -62,10 +62,12 @@ CASES = {
 }
 
 
-def _gpu_layers(ctx, prepared, camera, jitter):
+def _gpu_camera(ctx, prepared, camera, jitter, *, interval=False):
+    """The GPU's layers (P, L, 4), flags (P, L) and surface distances (P,) of the pixel rays,
+    and with `interval` their CAMERA_INTERVAL texels (P, 4) (else None)."""
     shaders = ShaderLibrary()
     surfaces = SurfacePass(ctx, shaders, prepared)
-    media = CameraMediaPass(ctx, shaders, prepared)
+    media = CameraMediaPass(ctx, shaders, prepared, interval=interval)
     textures = CameraTextures(ctx, camera.width, camera.height)
     try:
         extent = max(prepared.extent, 1e-6)
@@ -77,7 +79,11 @@ def _gpu_layers(ctx, prepared, camera, jitter):
         flags = np.frombuffer(textures.scatter_layers.read(), np.float32).reshape(n, h, w)
         depth = np.stack([to_gl_rows(x) for x in depth], axis=2).reshape(h * w, n, 4)
         flags = np.stack([to_gl_rows(x) for x in flags], axis=2).reshape(h * w, n)
-        return depth, flags, surfaces.read_distance().reshape(-1)
+        texel = None
+        if interval:
+            texel = np.frombuffer(textures.interval.read(), np.float32)
+            texel = to_gl_rows(texel.reshape(h, w, 4)).reshape(-1, 4)
+        return depth, flags, surfaces.read_distance().reshape(-1), texel
     finally:
         for resource in (textures, media, surfaces):
             resource.release()
@@ -113,7 +119,7 @@ def test_gpu_camera_media_match_the_cpu_walk(gpu_ctx, case):
     prepared = prepare(CASES[case]())
     camera = pass_camera(prepared, 3)  # the lens case: a lens point off the axis
     jitter = (0.21, -0.34)
-    depth, flags, distance = _gpu_layers(gpu_ctx, prepared, camera, jitter)
+    depth, flags, distance, _ = _gpu_camera(gpu_ctx, prepared, camera, jitter)
     walk = trace_camera(prepared, jitter, shade_surfaces=False, camera=camera,
                         march_grids=False).walk
     end = np.minimum(walk.end_t, distance.astype(float))
@@ -151,23 +157,6 @@ INTERVAL_CASES = {**{name: CASES[name] for name in CASES if name != "touching bo
                   "fog bounded by a sphere": _fog_sphere}
 
 
-def _gpu_interval(ctx, prepared, camera, jitter):
-    shaders = ShaderLibrary()
-    surfaces = SurfacePass(ctx, shaders, prepared)
-    media = CameraMediaPass(ctx, shaders, prepared, interval=True)
-    textures = CameraTextures(ctx, camera.width, camera.height)
-    try:
-        extent = max(prepared.extent, 1e-6)
-        surfaces.draw_visibility(camera, jitter, 1e-4 * extent, 1e4 * extent)
-        media.execute(camera, jitter, surfaces.distance, textures, 1e-4 * extent,
-                      1e4 * extent)
-        texel = np.frombuffer(textures.interval.read(), np.float32)
-        return to_gl_rows(texel.reshape(camera.height, camera.width, 4)).reshape(-1, 4)
-    finally:
-        for resource in (textures, media, surfaces):
-            resource.release()
-
-
 def test_one_interval_needs_one_convex_region_in_vacuum():
     assert single_interval_sigma_t(medium_regions(prepare(_touching_boxes()))[0]) is None
     sphere = single_interval_sigma_t(medium_regions(prepare(_fog_sphere()))[0])
@@ -190,7 +179,7 @@ def test_gpu_camera_interval_gives_the_cpu_walks_optical_depth(gpu_ctx, case):
     assert sigma is not None and sigma.any()
     camera = pass_camera(prepared, 3)
     jitter = (0.21, -0.34)
-    texel = _gpu_interval(gpu_ctx, prepared, camera, jitter).astype(float)
+    texel = _gpu_camera(gpu_ctx, prepared, camera, jitter, interval=True)[3].astype(float)
     walk = trace_camera(prepared, jitter, shade_surfaces=False, camera=camera,
                         march_grids=False).walk
     cpu_texel = camera_interval(walk, prepared.media.sigma_t_uniform,
