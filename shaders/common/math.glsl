@@ -22,6 +22,10 @@
 //                               unit n; continuous except across n.z = 0 and branch-free in
 //                               the vector maths (Duff et al. 2017, "Building an Orthonormal
 //                               Basis, Revisited").
+//   box_interval(o, d, lo, hi, t0, t1)
+//                            -> [t0, t1] clipped to the box lo <= o + t d <= hi on every axis
+//                               (Kay-Kajiya slabs): vec2(t_in, t_out), empty (x > y) where
+//                               the ray misses the box in that range.
 
 #include "common/constants.glsl"
 
@@ -85,4 +89,20 @@ void orthonormal_basis(vec3 n, out vec3 e1, out vec3 e2) {
     float b = n.x * n.y * a;
     e1 = vec3(1.0 + sgn * n.x * n.x * a, sgn * b, -sgn * n.x);
     e2 = vec3(b, sgn + n.y * n.y * a, -n.y);
+}
+
+vec2 box_interval(vec3 o, vec3 d, vec3 lo, vec3 hi, float t0, float t1) {
+    for (int k = 0; k < 3; ++k) {
+        if (d[k] == 0.0) {
+            if (o[k] < lo[k] || o[k] > hi[k]) {
+                return vec2(1.0, 0.0);  // parallel to this slab and outside it
+            }
+            continue;
+        }
+        float a = (lo[k] - o[k]) / d[k];
+        float b = (hi[k] - o[k]) / d[k];
+        t0 = max(t0, min(a, b));
+        t1 = min(t1, max(a, b));
+    }
+    return vec2(t0, t1);
 }

@@ -19,6 +19,7 @@
 // EXIT_PASS for the exit pass.
 
 #include "common/constants.glsl"
+#include "common/math.glsl"
 
 #if defined COMPUTE_SHADER
 
@@ -79,22 +80,10 @@ void map_ray(ivec2 texel, out vec3 origin, out vec3 dir) {
 }
 
 #ifdef EXIT_PASS
-#define FLT_LARGE 3.0e38
 // Distance at which the ray has left the grid box [0, u_grid_size] for good (0: it misses).
 float grid_exit(vec3 origin, vec3 dir) {
-    float t_near = -FLT_LARGE;
-    float t_far = FLT_LARGE;
-    for (int k = 0; k < 3; ++k) {
-        if (dir[k] != 0.0) {
-            float t1 = -origin[k] / dir[k];
-            float t2 = (u_grid_size[k] - origin[k]) / dir[k];
-            t_near = max(t_near, min(t1, t2));
-            t_far = min(t_far, max(t1, t2));
-        } else if (origin[k] < 0.0 || origin[k] > u_grid_size[k]) {
-            return 0.0;  // parallel to this slab and outside it
-        }
-    }
-    return t_far >= max(t_near, 0.0) ? t_far : 0.0;
+    vec2 ahead = box_interval(origin, dir, vec3(0.0), u_grid_size, 0.0, 3.0e38);
+    return ahead.y >= ahead.x ? ahead.y : 0.0;
 }
 #endif
 

@@ -42,21 +42,10 @@ layout(std430, binding = PLANE_BINDING) readonly buffer PlaneBlock {
     vec4 planes[];  // xyz: unit outward normal, w: offset from the region centre [m]
 };
 
-// Length of [t0, t1] clipped to the slab lo <= o + t d <= hi on every axis (Kay-Kajiya).
+// Length of [t0, t1] clipped to the box (common/math.glsl box_interval).
 float box_chord(vec3 o, vec3 d, float t0, float t1, vec3 lo, vec3 hi) {
-    for (int k = 0; k < 3; ++k) {
-        if (d[k] == 0.0) {
-            if (o[k] < lo[k] || o[k] > hi[k]) {
-                return 0.0;
-            }
-            continue;
-        }
-        float a = (lo[k] - o[k]) / d[k];
-        float b = (hi[k] - o[k]) / d[k];
-        t0 = max(t0, min(a, b));
-        t1 = min(t1, max(a, b));
-    }
-    return max(t1 - t0, 0.0);
+    vec2 inside = box_interval(o, d, lo, hi, t0, t1);
+    return max(inside.y - inside.x, 0.0);
 }
 
 // Length of [0, tmax] inside a convex polytope: the intersection of its half-spaces
