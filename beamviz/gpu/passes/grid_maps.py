@@ -55,22 +55,25 @@ def camera_map_rays(camera: PinholeCamera, texels: tuple[int, int],
 
 
 class GridMapPass:
-    """Owns the exit and march programs of each map kind and the exits buffer."""
+    """Owns the exits buffer; the exit and march programs of each map kind come from the
+    shader library (compiled on first use, cached there), so a scene compiles only the
+    kinds its lights have."""
 
     def __init__(self, ctx: moderngl.Context, shaders: ShaderLibrary,
                  prepared: PreparedScene, grid: GridTextures) -> None:
         self.ctx = ctx
+        self.shaders = shaders
         self.prepared = prepared
         self.grid = grid
-        defines = {"MAP_CAMERA": MAP_CAMERA, "MODE_POINT": MODE_POINT, "MODE_SPOT": MODE_SPOT,
-                   "MODE_DIRECTIONAL": MODE_DIRECTIONAL, "EXIT_BINDING": EXIT_BINDING}
-        self.programs = {
-            (mode, exit_pass): shaders.compute(
-                ctx, "passes/grid_maps.glsl",
-                {**defines, "MAP_MODE": mode, **({"EXIT_PASS": None} if exit_pass else {})})
-            for mode in (MAP_CAMERA, MODE_POINT, MODE_SPOT, MODE_DIRECTIONAL)
-            for exit_pass in (True, False)}
         self.exits = ctx.buffer(reserve=4 * (1 + prepared.lights.count))
+
+    def _program(self, mode: int, exit_pass: bool) -> moderngl.ComputeShader:
+        defines = {"MAP_CAMERA": MAP_CAMERA, "MODE_POINT": MODE_POINT, "MODE_SPOT": MODE_SPOT,
+                   "MODE_DIRECTIONAL": MODE_DIRECTIONAL, "EXIT_BINDING": EXIT_BINDING,
+                   "MAP_MODE": mode}
+        if exit_pass:
+            defines["EXIT_PASS"] = None
+        return self.shaders.compute(self.ctx, "passes/grid_maps.glsl", defines)
 
     def build(self, camera: PinholeCamera, *, base: int, slices: int, shrink: float,
               camera_rng: np.random.Generator,
@@ -107,7 +110,7 @@ class GridMapPass:
             samples = map_samples(media, far, slices, shrink)
             texture = (grid.camera_map_texture((*size, samples + 1)) if k == 0
                        else grid.light_map_texture(k - 1, (*size, samples + 1), mode))
-            program = self.programs[(mode, False)]
+            program = self._program(mode, exit_pass=False)
             self._set(program, spec, u_density=0, u_sigma_t=sigma_t,
                       u_step=far / samples, u_offset=offset, u_samples=samples)
             texture.bind_to_image(0, read=False, write=True)
@@ -122,7 +125,7 @@ class GridMapPass:
         self.exits.write(np.zeros(len(maps), np.uint32).tobytes())
         self.exits.bind_to_storage_buffer(EXIT_BINDING)
         for slot, (mode, size, _, _) in enumerate(maps):
-            program = self.programs[(mode, True)]
+            program = self._program(mode, exit_pass=True)
             self._set(program, maps[slot], u_slot=slot)
             program.run(-(-size[0] // GROUP), -(-size[1] // GROUP))
         self.ctx.memory_barrier()
