@@ -61,32 +61,32 @@ def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def _axis(p, lo, hi, n):
+    """One axis of `scene.density.trilinear`: (i0, i1, fraction), i0 = -1 outside the box."""
+    u = (p - lo) / (hi - lo)
+    if not (u >= 0.0 and u <= 1.0):
+        return -1, 0, 0.0
+    c = min(max(u * n - 0.5, 0.0), n - 1)
+    i0 = min(math.floor(c), n - 1)
+    return i0, min(i0 + 1, n - 1), c - i0
+
+
+@numba.njit(cache=True, inline="always")
 def _density(voxels, offset, shape, box_min, box_max, x, y, z):
-    """`scene.density.trilinear` at one point, in its order of operations."""
-    point = (x, y, z)
-    index0 = [0, 0, 0]
-    index1 = [0, 0, 0]
-    frac = [0.0, 0.0, 0.0]
-    for a in range(3):
-        u = (point[a] - box_min[a]) / (box_max[a] - box_min[a])
-        if not (u >= 0.0 and u <= 1.0):
-            return 0.0
-        n = shape[a]
-        c = min(max(u * n - 0.5, 0.0), n - 1)
-        i0 = min(math.floor(c), n - 1)
-        index0[a] = i0
-        index1[a] = min(i0 + 1, n - 1)
-        frac[a] = c - i0
+    """`scene.density.trilinear` at one point, in its order of operations (scalars only:
+    inlined into the tracking loop, nothing allocated per lookup)."""
+    a0, a1, fa = _axis(x, box_min[0], box_max[0], shape[0])
+    b0, b1, fb = _axis(y, box_min[1], box_max[1], shape[1])
+    c0, c1, fc = _axis(z, box_min[2], box_max[2], shape[2])
+    if a0 < 0 or b0 < 0 or c0 < 0:
+        return 0.0
     out = 0.0
     for corner in range(8):
-        w = 1.0
-        flat = 0
-        for a in range(3):
-            pick = (corner >> a) & 1
-            w = (w * frac[a]) if pick else (w * (1.0 - frac[a]))
-            flat = flat * shape[a] + (index1[a] if pick else index0[a])
-        out += w * voxels[offset + flat]
+        i, wa = (a1, fa) if corner & 1 else (a0, 1.0 - fa)
+        j, wb = (b1, fb) if corner & 2 else (b0, 1.0 - fb)
+        k, wc = (c1, fc) if corner & 4 else (c0, 1.0 - fc)
+        out += ((1.0 * wa) * wb) * wc * voxels[offset + (i * shape[1] + j) * shape[2] + k]
     return out
 
 
