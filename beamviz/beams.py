@@ -2,8 +2,9 @@
 
 A beam is a segment x(v) = origin + v·direction, 0 ≤ v ≤ length, carrying `power` at its
 start (uncollided flux; Tr_b(v) is applied by the estimator). Power is already divided by the
-number of light paths of the pass. The firewall (`BeamBatch.from_records`, which `build`
-calls) drops beams that would poison a running average (non-finite values, zero power, zero
+number of light paths of the pass. The firewall (`beam_verdict`: `BeamBatch.from_records`,
+which `build` calls, asks it of every record, and the shooter's kernel of every beam it
+writes) drops beams that would poison a running average (non-finite values, zero power, zero
 length) and counts them.
 """
 
@@ -75,24 +76,13 @@ class BeamBatch(_Records):
         return BeamBatch.from_records(data)
 
     @staticmethod
-    def from_records(data: np.ndarray, *, run=None) -> BeamBatch:
+    def from_records(data: np.ndarray) -> BeamBatch:
         """The firewall over filled `BEAM_DTYPE` records (invariants: finite, length > 0,
-        power ≥ 0 and not all zero): the records themselves when all pass, else a copy of
-        those that do. A non-finite beam counts as non-finite whatever else it breaks.
-        `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the records and
-        returns the results (a thread pool's map, say)."""
+        power ≥ 0 and not all zero; `beam_verdict`): the records themselves when all pass,
+        else a copy of those that do."""
         keep = np.empty(len(data), bool)
-        columns = (data["origin"], data["direction"], data["length"], data["power"])
-
-        def screen(r):
-            lo, hi = r
-            return _screen(*(col[lo:hi] for col in columns), keep[lo:hi])
-
-        ranges = [(lo, min(lo + _SCREEN_RANGE, len(data)))
-                  for lo in range(0, len(data), _SCREEN_RANGE)]
-        counts = [screen(r) for r in ranges] if run is None else run(screen, ranges)
-        nonfinite = sum(c[0] for c in counts)
-        empty = sum(c[1] for c in counts)
+        nonfinite, empty = _screen(data["origin"], data["direction"], data["length"],
+                                   data["power"], keep)
         if nonfinite or empty:
             data = data[keep]
         return BeamBatch(data, nonfinite, empty)
@@ -106,30 +96,41 @@ class BeamBatch(_Records):
                          sum(b.dropped_empty for b in batches))
 
 
-_SCREEN_RANGE = 65536  # records per call of `_screen`
+# What the firewall makes of one beam: kept, non-finite, or empty (zero length, a negative
+# power, or no power at all).
+BEAM_KEPT, BEAM_NONFINITE, BEAM_EMPTY = 0, 1, 2
+
+
+@numba.njit(cache=True, nogil=True)
+def beam_verdict(o0, o1, o2, d0, d1, d2, length, p0, p1, p2):
+    """The firewall's verdict on one beam (BEAM_KEPT, BEAM_NONFINITE or BEAM_EMPTY), from
+    its values as scalars: the shooter's kernel asks it of each beam as it writes it, before
+    the record leaves the registers. A non-finite beam counts as non-finite whatever else it
+    breaks. Comparisons only, so NaN needs no guard: it fails every one of them."""
+    if not (math.isfinite(o0) and math.isfinite(o1) and math.isfinite(o2)
+            and math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)
+            and math.isfinite(length) and math.isfinite(p0) and math.isfinite(p1)
+            and math.isfinite(p2)):
+        return BEAM_NONFINITE
+    if (length > 0 and p0 >= 0 and p1 >= 0 and p2 >= 0
+            and (p0 > 0 or p1 > 0 or p2 > 0)):
+        return BEAM_KEPT
+    return BEAM_EMPTY
 
 
 @numba.njit(cache=True, nogil=True)
 def _screen(origin, direction, length, power, keep):
     """One sweep of `BeamBatch.from_records`'s checks over the records' columns: `keep` per
-    beam, and (non-finite, empty) counts. Comparisons only, so NaN needs no guard: it fails
-    every one of them."""
+    beam, and (non-finite, empty) counts."""
     nonfinite = 0
     empty = 0
     for i in range(len(length)):
-        finite = math.isfinite(length[i])
-        for c in range(3):
-            finite = (finite and math.isfinite(origin[i, c]) and math.isfinite(direction[i, c])
-                      and math.isfinite(power[i, c]))
-        if not finite:
-            nonfinite += 1
-            keep[i] = False
-            continue
-        p0, p1, p2 = power[i, 0], power[i, 1], power[i, 2]
-        keep[i] = (length[i] > 0 and p0 >= 0 and p1 >= 0 and p2 >= 0
-                   and (p0 > 0 or p1 > 0 or p2 > 0))
-        if not keep[i]:
-            empty += 1
+        verdict = beam_verdict(origin[i, 0], origin[i, 1], origin[i, 2], direction[i, 0],
+                               direction[i, 1], direction[i, 2], length[i], power[i, 0],
+                               power[i, 1], power[i, 2])
+        keep[i] = verdict == BEAM_KEPT
+        nonfinite += verdict == BEAM_NONFINITE
+        empty += verdict == BEAM_EMPTY
     return nonfinite, empty
 
 

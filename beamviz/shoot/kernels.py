@@ -35,6 +35,7 @@ import math
 import numba
 import numpy as np
 
+from beamviz.beams import BEAM_KEPT, BEAM_NONFINITE, beam_verdict
 from beamviz.numerics import ISOTROPIC_G
 from beamviz.scene.prepare import (
     DIELECTRIC,
@@ -331,7 +332,7 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
     `ledger[i // LEDGER_BLOCK]`. A path stores at most one beam, point and surface photon
     per step: the range's beams go to rows `beam_row + lo` on, its points and photons to
     rows `lo` on. Returns (beams, points, surface photons, paths that left their medium
-    through a crack: state CRACKED).
+    through a crack: state CRACKED, beams the firewall dropped as non-finite, and as empty).
 
     1. The free flight: where the segment ends, and the free-flight distance in a
        homogeneous medium (`phase` STEP_FLIGHT does only this; STEP_MOVE all but this,
@@ -364,6 +365,7 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
     np_ = lo
     nph = lo
     cracked = 0
+    dropped_nonfinite = dropped_empty = 0
     for i in range(lo, hi):
         block = i // LEDGER_BLOCK
         m = medium[i]
@@ -403,21 +405,31 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
         else:
             length = min(d[i], end[i]) if grid[i] else end[i]
             if scatters[m] and length > 0 and store_beams:
-                for c in range(3):
-                    beam_origin[nb, c] = pos[i, c]
-                    beam_dir[nb, c] = dirs[i, c]
-                    beam_power[nb, c] = power[i, c]
-                beam_length[nb] = length
-                beam_medium[nb] = m
-                beam_bounce[nb] = bounce[i]
-                beam_path[nb] = path[i]
-                if adaptive and coherent[i]:
-                    d0, d1, d2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-                    beam_width[nb, 0] = _width(diff, i, d0, d1, d2, 0.0, width_min, width_max)
-                    beam_width[nb, 1] = _width(diff, i, d0, d1, d2, length, width_min, width_max)
+                verdict = beam_verdict(pos[i, 0], pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1],
+                                       dirs[i, 2], length, power[i, 0], power[i, 1],
+                                       power[i, 2])
+                if verdict == BEAM_KEPT:
+                    for c in range(3):
+                        beam_origin[nb, c] = pos[i, c]
+                        beam_dir[nb, c] = dirs[i, c]
+                        beam_power[nb, c] = power[i, c]
+                    beam_length[nb] = length
+                    beam_medium[nb] = m
+                    beam_bounce[nb] = bounce[i]
+                    beam_path[nb] = path[i]
+                    if adaptive and coherent[i]:
+                        d0, d1, d2 = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                        beam_width[nb, 0] = _width(diff, i, d0, d1, d2, 0.0, width_min,
+                                                   width_max)
+                        beam_width[nb, 1] = _width(diff, i, d0, d1, d2, length, width_min,
+                                                   width_max)
+                    else:
+                        beam_width[nb, 0] = beam_width[nb, 1] = width_fixed
+                    nb += 1
+                elif verdict == BEAM_NONFINITE:
+                    dropped_nonfinite += 1
                 else:
-                    beam_width[nb, 0] = beam_width[nb, 1] = width_fixed
-                nb += 1
+                    dropped_empty += 1
             if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
                 di = d[i]
                 for c in range(3):
@@ -590,7 +602,7 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
         # Crossing a surface puts the path in the medium on its far side.
         cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
                     back_medium, box_of, has_box, box_min, box_max, medium)
-    return nb - beam_row - lo, np_ - lo, nph - lo, cracked
+    return nb - beam_row - lo, np_ - lo, nph - lo, cracked, dropped_nonfinite, dropped_empty
 
 
 @_jit

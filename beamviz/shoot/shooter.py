@@ -187,7 +187,7 @@ class _StepOutputs:
         self.photon = columns(n if store_photons else 0, "vvvvii")
 
     def collect(self, ranges, counts, points: list, photons: list) -> None:
-        for (lo, _), (_, n_points, n_photons, _) in zip(ranges, counts, strict=True):
+        for (lo, _), (_, n_points, n_photons, *_) in zip(ranges, counts, strict=True):
             if n_points:
                 points.append(PointBatch.build(*(col[lo:lo + n_points] for col in self.point)))
             if n_photons:
@@ -323,7 +323,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     points: list[PointBatch] = []
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
-    leaked_paths = 0
+    leaked_paths = dropped_nonfinite = dropped_empty = 0
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 
@@ -374,6 +374,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             counts = team.run(cast_move, jobs)
             streams.done(ranges, 6)
         beams.close_gaps(ranges, counts)
+        dropped_nonfinite += sum(c[4] for c in counts)
+        dropped_empty += sum(c[5] for c in counts)
         out.collect(ranges, counts, points, photons)
         sums = ledger_rows.sum(axis=0)
         _book(ledger, sums[:5] + sums[5:])
@@ -398,9 +400,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
                     pass_index, paths.n, MAX_STEPS)
 
-    # The firewall in its own ranges of 65 536 records: cutting 26 000 records in two for
-    # two threads made a pass at 10⁴ paths slower (the records are no longer in cache).
-    batch = BeamBatch.from_records(beams.data(), run=team.run)
+    # The kernels applied the firewall to each beam as they wrote it.
+    batch = BeamBatch(beams.data(), dropped_nonfinite, dropped_empty)
     if batch.dropped_nonfinite:
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)

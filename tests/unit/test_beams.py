@@ -3,11 +3,9 @@ the beams it keeps come through unchanged and in order."""
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
-from beamviz.beams import _SCREEN_RANGE, BEAM_DTYPE, BeamBatch, join_records
+from beamviz.beams import BEAM_DTYPE, BeamBatch, join_records
 
 
 def _columns(n: int, seed: int = 0):
@@ -102,22 +100,3 @@ def test_join_records_is_concatenate():
         assert joined.dtype == BEAM_DTYPE
         assert joined.tobytes() == np.concatenate(parts).tobytes()
     assert len(join_records([], BEAM_DTYPE)) == 0
-
-
-def test_firewall_in_ranges_on_threads():
-    """More records than one range of `_screen`, bad ones in several ranges: the same
-    batch and counts in this thread and on a thread pool."""
-    n = 2 * _SCREEN_RANGE + 5
-    cols = _columns(n, seed=6)
-    cols[2][[3, _SCREEN_RANGE + 1, n - 1]] = 0.0
-    cols[3][[10, 2 * _SCREEN_RANGE]] = np.inf
-    keep, nonfinite, empty = _reference(*cols)
-    data = np.empty(n, BEAM_DTYPE)
-    for name, col in zip(BEAM_DTYPE.names, cols, strict=True):
-        data[name] = col
-    with ThreadPoolExecutor(2) as pool:
-        batches = [BeamBatch.from_records(data),
-                   BeamBatch.from_records(data, run=lambda fn, r: list(pool.map(fn, r)))]
-    for batch in batches:
-        assert (batch.dropped_nonfinite, batch.dropped_empty) == (nonfinite, empty) == (2, 3)
-        assert batch.data.tobytes() == data[keep].tobytes()

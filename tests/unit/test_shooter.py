@@ -89,3 +89,27 @@ def test_split_draws_are_one_draw():
         assert np.array_equal(got, expected)
         assert np.array_equal(split.random(3), after)
         split.bit_generator.state = first
+
+
+def test_the_kernels_drop_bad_beams_as_the_firewall_does(monkeypatch):
+    """Paths that start with a non-finite, an all-zero or a negative power leave beams the
+    firewall drops (`beam_verdict`); the kernels drop them as they write them, count them,
+    and leave every other beam as it was. With no bounces every path leaves one beam."""
+    prepared = prepare(fog_box())
+    clean = shooter.shoot_pass(prepared, 1, 3000).beams
+    assert len(clean) == 3000 and (clean.dropped_nonfinite, clean.dropped_empty) == (0, 0)
+    emit = shooter.sample_emission
+
+    def poisoned(*args, **kwargs):
+        emission = emit(*args, **kwargs)
+        emission.power[3, 1] = np.nan
+        emission.power[5] = 0.0
+        emission.power[2900, 2] = -1.0  # in the second range
+        return emission
+
+    monkeypatch.setattr(shooter, "sample_emission", poisoned)
+    for threads in (1, 2):
+        shot = shooter.shoot_pass(prepared, 1, 3000, threads=threads).beams
+        assert (shot.dropped_nonfinite, shot.dropped_empty) == (1, 2)
+        kept = clean.data[~np.isin(clean["path"], [3, 5, 2900])]
+        assert shot.data.tobytes() == kept.tobytes()
