@@ -212,15 +212,17 @@ def _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2):
 
 
 @_jit
-def emit(lo, hi, which, u, kind, position, direction, cos_max, aperture_radius, light_power,
-         prob, light_medium, origin, dirs, power, medium):
-    """Light path i in [lo, hi) starts at light `which[i]` (`lights.sample_emission`, whose
-    random numbers these are: u (N, 3)): a point light uniformly over the sphere, a spot
+def emit(lo, hi, choice_u, u, kind, position, direction, cos_max, aperture_radius, light_power,
+         prob, cdf, light_medium, which, origin, dirs, power, medium):
+    """Light path i in [lo, hi) starts at light `which[i]`, the first whose cumulative
+    probability `cdf` exceeds choice_u[i] (`lights.sample_emission`, whose random numbers
+    these are: choice_u (N,), u (N, 3)): a point light uniformly over the sphere, a spot
     light uniformly in solid angle inside its cone, a directional light on its aperture
     disk; power Φ / (p_light · N)."""
     n = len(which)
     for i in range(lo, hi):
-        w = which[i]
+        w = np.searchsorted(cdf, choice_u[i], side="right")
+        which[i] = w
         k = kind[w]
         for c in range(3):
             origin[i, c] = position[w, c]

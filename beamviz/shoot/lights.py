@@ -47,8 +47,12 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
         return Emission(z, z, z, np.zeros(0, np.int64), np.zeros(0, np.int64))
-    which = rng.choice(lights.count, size=n, p=prob)
-    u = np.empty((n, 3))
+    # The light choice of rng.choice(count, n, p=prob), whose numbers are the first draw:
+    # the first light whose cumulative probability exceeds a uniform number.
+    cdf = prob.cumsum()
+    cdf /= cdf[-1]
+    choice_u, u = np.empty(n), np.empty((n, 3))
+    which = np.empty(n, np.int64)
     origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     medium = np.empty(n, np.int64)
     table = (np.ascontiguousarray(lights.kind, np.int64),
@@ -56,22 +60,23 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
              np.ascontiguousarray(lights.direction, float),
              np.ascontiguousarray(lights.cos_max, float),
              np.ascontiguousarray(lights.aperture_radius, float),
-             np.ascontiguousarray(lights.power, float), prob,
+             np.ascontiguousarray(lights.power, float), prob, cdf,
              np.ascontiguousarray(lights.medium, np.int64))
 
-    def fill(job):  # the numbers of rng.random((n, 3)), each range's drawn by its thread
-        (lo, hi), gen = job
-        gen.random(out=u[lo:hi])
-        kernels.emit(lo, hi, which, u, *table, origin, direction, power, medium)
+    def fill(job):  # each range's numbers of the two draws, drawn by its thread
+        (lo, hi), (choice_gen, start_gen) = job
+        choice_gen.random(out=choice_u[lo:hi])
+        start_gen.random(out=u[lo:hi])
+        kernels.emit(lo, hi, choice_u, u, *table, which, origin, direction, power, medium)
 
     if ranges is None:
         ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
     streams = SplitDraws(rng) if streams is None else streams
-    jobs = list(zip(ranges, streams.split(ranges, 3), strict=True))
+    jobs = list(zip(ranges, streams.split(ranges, 1, 3), strict=True))
     if run is None:
         for job in jobs:
             fill(job)
     else:
         run(fill, jobs)
-    streams.done(ranges, 3)
+    streams.done(ranges, 1, 3)
     return Emission(origin, direction, power, medium, which)

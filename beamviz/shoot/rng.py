@@ -20,31 +20,41 @@ def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.rando
 
 
 class SplitDraws:
-    """A generator drawn from by ranges in parallel: `split(ranges, width)` gives each range
-    [lo, hi) of a draw of (n, width) numbers a generator that yields that range's rows:
-    the numbers from lo·width on of those `rng.random((n, width))` would give (the first
-    range's is `rng` itself: PCG64 makes one double of each 64-bit output, and `advance`
-    skips outputs). After the ranges' draws, `done` puts `rng` where the one draw would
-    have left it. So each thread draws its own range's numbers, and the stream is the
-    same as one draw's."""
+    """A generator drawn from by ranges in parallel: `split(ranges, *widths)` gives each range
+    [lo, hi) of n paths one generator per draw of `widths`, the draws being those of
+    `rng.random((n, w))` for each w in turn: a range's generator for a draw yields that
+    range's rows of it, the numbers from (the earlier draws' n·w) + lo·w on. The first
+    range's first generator is `rng` itself (PCG64 makes one double of each 64-bit output,
+    and `advance` skips outputs to place the others). After the ranges' draws, `done` puts
+    `rng` where the draws in one thread would have left it. So each thread draws its own
+    range's numbers, and the stream is the same as one thread's."""
 
     def __init__(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self._spare: list[np.random.Generator] = []
 
-    def split(self, ranges, width: int) -> list[np.random.Generator]:
-        """One generator per range of `ranges`, which cut [0, n) in order."""
-        if len(ranges) == 1:
-            return [self.rng]
-        while len(self._spare) < len(ranges) - 1:
+    def split(self, ranges, *widths: int) -> list[tuple[np.random.Generator, ...]]:
+        """For each range of `ranges`, which cut [0, n) in order, its generators for the
+        draws of `widths`, in order."""
+        if len(ranges) == 1:  # one range draws everything, in order, from rng
+            return [(self.rng,) * len(widths)]
+        n = ranges[-1][1]
+        offsets = [sum(widths[:draw]) * n + widths[draw] * lo
+                   for (lo, _) in ranges for draw in range(len(widths))]
+        while len(self._spare) < len(offsets) - 1:
             self._spare.append(np.random.Generator(np.random.PCG64()))
         start = self.rng.bit_generator.state
-        for gen, (lo, _) in zip(self._spare, ranges[1:], strict=False):
+        gens = [self.rng]
+        for gen, offset in zip(self._spare, offsets[1:], strict=False):
             gen.bit_generator.state = start
-            gen.bit_generator.advance(width * lo)
-        return [self.rng, *self._spare[:len(ranges) - 1]]
+            gen.bit_generator.advance(offset)
+            gens.append(gen)
+        k = len(widths)
+        return [tuple(gens[r * k:(r + 1) * k]) for r in range(len(ranges))]
 
-    def done(self, ranges, width: int) -> None:
-        """After the ranges' draws: `rng` past all of them (it drew the first range's)."""
+    def done(self, ranges, *widths: int) -> None:
+        """After the ranges' draws: `rng` past all of them (it drew the first range's rows of
+        the first draw)."""
         if len(ranges) > 1:
-            self.rng.bit_generator.advance(width * (ranges[-1][1] - ranges[0][1]))
+            drawn = widths[0] * ranges[0][1]
+            self.rng.bit_generator.advance(sum(widths) * ranges[-1][1] - drawn)

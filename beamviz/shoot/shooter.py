@@ -327,11 +327,11 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 
-    def cast(r, gen):
+    def cast(r, gens):
         """Range r's rows of the step's random numbers (its rows of rng.random((n, 6)),
-        drawn from `gen`: `SplitDraws`), and its casts."""
+        drawn from its generator of `SplitDraws`), and its casts."""
         lo, hi = r
-        gen.random(out=u_rows[lo:hi])
+        gens[0].random(out=u_rows[lo:hi])
         t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
 
     # Without grid media no path is delta-tracked between a range's free flight and its

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot import kernels
+from beamviz.shoot.lights import light_probabilities, sample_emission
+from beamviz.shoot.rng import pass_rng
 from tests.unit.test_medium_boundaries import SCENE
 
 
@@ -48,3 +52,22 @@ def test_cross_media_is_medium_across():
         side = np.where(to_front[crossed], prepared.surfaces.front_medium[surface],
                         prepared.surfaces.back_medium[surface])
         assert k > 0 or np.any(expected != side)  # the box that holds the point decided
+
+
+def test_the_light_choice_is_numpys_weighted_choice():
+    """ocean's five lights, of unequal flux and one of them dark: the kernel's light choice
+    is rng.choice(count, n, p) from the same numbers, on one range or several, and the
+    generator ends where that choice and the starts' (n, 3) numbers leave it."""
+    lights = prepare(load_scene("scenes/ocean.toml")).lights
+    lights = replace(lights, power=lights.power * np.array([[1.0], [0.0], [3.0], [0.5], [1.0]]))
+    prob = light_probabilities(lights)
+    assert prob[1] == 0 and len(set(prob[prob > 0])) > 1
+    n = 5000
+    reference = pass_rng(3, 1)
+    expected = reference.choice(lights.count, size=n, p=prob)
+    reference.random((n, 3))
+    for ranges in ([(0, n)], [(0, 1024), (1024, 4096), (4096, n)]):
+        rng = pass_rng(3, 1)
+        emission = sample_emission(lights, rng, n, ranges=ranges)
+        assert np.array_equal(emission.light, expected)
+        assert rng.bit_generator.state == reference.bit_generator.state
