@@ -19,6 +19,11 @@ def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.rando
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, pass_index, stream])))
 
 
+# Seeds the spare generators, whose states `split` then sets: a PCG64 made without one would
+# gather fresh entropy from the system, 35 µs each on the VM of BENCHMARKS.md.
+_SPARE_SEED = np.random.SeedSequence(0)
+
+
 class SplitDraws:
     """A generator drawn from by ranges in parallel: `split(ranges, *widths)` gives each range
     [lo, hi) of n paths one generator per draw of `widths`, the draws being those of
@@ -41,8 +46,8 @@ class SplitDraws:
         n = ranges[-1][1]
         offsets = [sum(widths[:draw]) * n + widths[draw] * lo
                    for (lo, _) in ranges for draw in range(len(widths))]
-        while len(self._spare) < len(offsets) - 1:
-            self._spare.append(np.random.Generator(np.random.PCG64()))
+        while len(self._spare) < len(offsets) - 1:  # its state is set below
+            self._spare.append(np.random.Generator(np.random.PCG64(_SPARE_SEED)))
         start = self.rng.bit_generator.state
         gens = [self.rng]
         for gen, offset in zip(self._spare, offsets[1:], strict=False):

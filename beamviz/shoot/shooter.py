@@ -89,6 +89,8 @@ def _ranges(n: int, threads: int) -> list[tuple[int, int]]:
     starting at multiples of kernels.LEDGER_BLOCK."""
     blocks = -(-n // kernels.LEDGER_BLOCK)
     parts = max(1, min(threads, n // MIN_RANGE, blocks))
+    if parts == 1:
+        return [(0, n)]
     cuts = [int(blocks * k * POOL_SHARE / parts) * kernels.LEDGER_BLOCK for k in range(parts)]
     return list(zip(cuts, [*cuts[1:], n], strict=True))
 
@@ -208,6 +210,7 @@ class _BeamRecords:
 
     def _use(self, records: np.ndarray) -> None:
         self.records = records
+        self.raw = records.view(np.uint8)
         self.columns = tuple(records[name] for name in BEAM_DTYPE.names)
 
     def reserve(self, n: int) -> int:
@@ -219,7 +222,7 @@ class _BeamRecords:
         return self.size
 
     def close_gaps(self, ranges, counts) -> None:
-        raw = self.records.view(np.uint8)
+        raw = self.raw
         width = BEAM_DTYPE.itemsize
         base = self.size
         for (lo, _), (n_beams, *_) in zip(ranges, counts, strict=True):
@@ -232,13 +235,31 @@ class _BeamRecords:
         return self.records[:self.size]
 
 
-def _book(ledger: EnergyLedger, rows: np.ndarray) -> None:
-    """Add a step's ledger rows (kernels.L_*, 3) to the pass's ledger."""
-    ledger.absorbed_medium += rows[kernels.L_MEDIUM]
-    ledger.absorbed_surface += rows[kernels.L_SURFACE]
-    ledger.escaped += rows[kernels.L_ESCAPED]
-    ledger.truncated += rows[kernels.L_TRUNCATED]
-    ledger.roulette += rows[kernels.L_ROULETTE]
+class _LedgerBlocks:
+    """The pass's energy-ledger blocks: each step takes its (blocks, 10, 3) rows, zeroed, in
+    turn from one array (kernels.L_* and their rounding errors: kernels._book), and the
+    pass's ledger gets their sum once, at the end (`book`)."""
+
+    def __init__(self, rows: int) -> None:
+        self.rows = np.zeros((rows, 10, 3))
+        self.size = 0
+
+    def take(self, n: int) -> np.ndarray:
+        if self.size + n > len(self.rows):
+            grown = np.zeros((max(2 * len(self.rows), self.size + n), 10, 3))
+            grown[:self.size] = self.rows[:self.size]
+            self.rows = grown
+        self.size += n
+        return self.rows[self.size - n:self.size]
+
+    def book(self, ledger: EnergyLedger) -> None:
+        sums = self.rows[:self.size].sum(axis=0)
+        rows = sums[:5] + sums[5:]
+        ledger.absorbed_medium += rows[kernels.L_MEDIUM]
+        ledger.absorbed_surface += rows[kernels.L_SURFACE]
+        ledger.escaped += rows[kernels.L_ESCAPED]
+        ledger.truncated += rows[kernels.L_TRUNCATED]
+        ledger.roulette += rows[kernels.L_ROULETTE]
 
 
 def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = None, *,
@@ -321,6 +342,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             paths.initial_max, paths.diff, paths.coherent, t, tri, u_rows, end, d, leaked,
             grid, state, alive, crossed, to_front)
     points: list[PointBatch] = []
+    # A pass at 10⁴ paths takes 3.7 times the first step's blocks over all its steps.
+    ledger_blocks = _LedgerBlocks(4 * -(-n_paths // kernels.LEDGER_BLOCK))
     photons: list[SurfacePhotonBatch] = []
     tally: dict[str, int] = {}
     leaked_paths = dropped_nonfinite = dropped_empty = 0
@@ -344,7 +367,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         if n == 0:
             break
         ranges = _ranges(n, threads)
-        ledger_rows = np.zeros((-(-n // kernels.LEDGER_BLOCK), 10, 3))
+        ledger_rows = ledger_blocks.take(-(-n // kernels.LEDGER_BLOCK))
         beam_row = beams.reserve(n if store_beams else 0)
 
         def move(r, ledger_rows=ledger_rows, beam_row=beam_row, phase=phase):
@@ -377,8 +400,6 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         dropped_nonfinite += sum(c[4] for c in counts)
         dropped_empty += sum(c[5] for c in counts)
         out.collect(ranges, counts, points, photons)
-        sums = ledger_rows.sum(axis=0)
-        _book(ledger, sums[:5] + sums[5:])
 
         # A medium always ends at a surface inside its bounds. A path that went past
         # them first (no hit at all, or the next hit outside) has left through a crack
@@ -399,6 +420,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         ledger.truncated += paths.power[:paths.n].sum(axis=0)
         log.warning("pass %d: %d light paths still bouncing after %d steps were cut",
                     pass_index, paths.n, MAX_STEPS)
+    ledger_blocks.book(ledger)
 
     # The kernels applied the firewall to each beam as they wrote it.
     batch = BeamBatch(beams.data(), dropped_nonfinite, dropped_empty)
