@@ -16,7 +16,6 @@ import numba
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
-from beamviz.shoot.media import box_span
 
 MAX_TENTATIVE = 100_000  # tentative collisions per path before giving up (never reached
 #                          unless the majorant is far above the density everywhere)
@@ -41,24 +40,34 @@ def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
     """
     n = len(origins)
     out = np.full(n, np.inf)
-    majorant = np.ascontiguousarray(media.majorant[medium], float)
-    near, far = box_span(media.grid_min[medium], media.grid_max[medium], origins, directions)
-    t = np.maximum(near, 0.0)  # zero density before the box: skipping it changes nothing
-    end = np.minimum(tmax, far)
-    ahead = end > t
-    active = np.flatnonzero((majorant > 0) & ahead)
     voxels, offsets, shapes = media.grid_voxels
-    rounds, tentative = _track(
-        rng, active, t, end, majorant, np.ascontiguousarray(origins, float),
-        np.ascontiguousarray(directions, float), np.ascontiguousarray(medium, np.int64),
-        np.ascontiguousarray(media.sigma_t[:, 0], float), voxels, offsets, shapes,
-        np.ascontiguousarray(media.grid_min, float), np.ascontiguousarray(media.grid_max, float),
-        out, MAX_TENTATIVE)
+    rounds, tentative, outside = _track(
+        rng, np.ascontiguousarray(tmax, float), np.ascontiguousarray(media.majorant, float),
+        np.ascontiguousarray(origins, float), np.ascontiguousarray(directions, float),
+        np.ascontiguousarray(medium, np.int64), np.ascontiguousarray(media.sigma_t[:, 0], float),
+        voxels, offsets, shapes, np.ascontiguousarray(media.grid_min, float),
+        np.ascontiguousarray(media.grid_max, float), out, MAX_TENTATIVE)
     if tally is not None:
         tally["tentative"] = tally.get("tentative", 0) + tentative
         tally["rounds"] = max(tally.get("rounds", 0), rounds)
-        tally["outside"] = tally.get("outside", 0) + int((~ahead).sum())
+        tally["outside"] = tally.get("outside", 0) + outside
     return out
+
+
+_jit = numba.njit(cache=True, error_model="numpy")  # x / 0 is ±inf or nan, as in numpy
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _span_axis(near, far, lo, hi, p, w):
+    """One axis of `media.box_span`: (near, far) narrowed to the slab [lo, hi] of the ray
+    p + t w. An axis whose distances are nan (a ray in the plane of one of the slab's faces)
+    does not limit the span, as there."""
+    t1 = (lo - p) / w
+    t2 = (hi - p) / w
+    if not math.isnan(t1) and not math.isnan(t2):
+        near = max(near, min(t1, t2))
+        far = min(far, max(t1, t2))
+    return near, far
 
 
 @numba.njit(cache=True, inline="always")
@@ -90,13 +99,32 @@ def _density(voxels, offset, shape, box_min, box_max, x, y, z):
     return out
 
 
-@numba.njit(cache=True)
-def _track(rng, active, t, end, majorant, origins, directions, medium, sigma_scale, voxels,
-           offsets, shapes, grid_min, grid_max, out, max_rounds):
-    """delta_track's loop over the live paths `active` (in place on t and out): returns
-    (rounds, tentative collisions)."""
-    live = active.copy()
-    n_live = len(live)
+@_jit
+def _track(rng, tmax, majorant, origins, directions, medium, sigma_scale, voxels, offsets,
+           shapes, grid_min, grid_max, out, max_rounds):
+    """delta_track's loop (in place on out): returns (rounds, tentative collisions, paths
+    with none of their box ahead). A path starts where its ray enters its medium's grid box
+    (`media.box_span`; zero density before it, so skipping it changes nothing) and stops at
+    tmax or where the ray leaves the box."""
+    n = len(origins)
+    t = np.empty(n)
+    end = np.empty(n)
+    live = np.empty(n, np.int64)
+    n_live = 0
+    outside = 0
+    for i in range(n):
+        m = medium[i]
+        near, far = -np.inf, np.inf
+        for k in range(3):
+            near, far = _span_axis(near, far, grid_min[m, k], grid_max[m, k], origins[i, k],
+                                   directions[i, k])
+        t[i] = max(near, 0.0)
+        end[i] = min(tmax[i], far)
+        if not end[i] > t[i]:
+            outside += 1
+        elif majorant[m] > 0:
+            live[n_live] = i
+            n_live += 1
     rounds = 0
     tentative = 0
     for _ in range(max_rounds):
@@ -107,23 +135,23 @@ def _track(rng, active, t, end, majorant, origins, directions, medium, sigma_sca
         kept = 0
         for k in range(n_live):
             i = live[k]
+            m = medium[i]
             u0 = rng.random()
             u1 = rng.random()
-            t[i] += -np.log1p(-u0) / majorant[i]
+            t[i] += -np.log1p(-u0) / majorant[m]
             if not t[i] < end[i]:
                 continue
-            m = medium[i]
             density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
                                origins[i, 0] + directions[i, 0] * t[i],
                                origins[i, 1] + directions[i, 1] * t[i],
                                origins[i, 2] + directions[i, 2] * t[i])
-            if u1 * majorant[i] < sigma_scale[m] * density:
+            if u1 * majorant[m] < sigma_scale[m] * density:
                 out[i] = t[i]
             else:
                 live[kept] = i
                 kept += 1
         n_live = kept
-    return rounds, tentative
+    return rounds, tentative, outside
 
 
 def grid_sigma_t(media: MediaTable, points: np.ndarray) -> np.ndarray:
