@@ -390,8 +390,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
             if in_grid.any():
                 # In grid media the beam is short, ending at the delta-tracked collision,
                 # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
-                d[:n][in_grid] = delta_track(mtab, med[:n][in_grid], pos[:n][in_grid],
-                                             dirs[:n][in_grid], end[:n][in_grid], rng, tally)
+                delta_track(mtab, med[:n], pos[:n], dirs[:n], end[:n], rng, tally,
+                            where=in_grid, out=d[:n])
             counts = team.run(move, ranges)
         else:
             counts = team.run(cast_move, jobs)

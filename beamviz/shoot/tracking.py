@@ -23,7 +23,8 @@ MAX_TENTATIVE = 100_000  # tentative collisions per path before giving up (never
 
 def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
                 directions: np.ndarray, tmax: np.ndarray, rng: np.random.Generator,
-                tally: dict[str, int] | None = None) -> np.ndarray:
+                tally: dict[str, int] | None = None, *, where: np.ndarray | None = None,
+                out: np.ndarray | None = None) -> np.ndarray:
     """Collision distances (N,) in grid media, inf where the path reaches tmax first.
 
     Tracking runs only where the ray is inside its medium's grid box: the density is zero
@@ -34,19 +35,24 @@ def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
     Each round draws two numbers per live path, in path order (the numbers of
     `rng.random((live, 2))`), so the result depends only on the generator's state.
 
+    where : (N,) bool, if given: track only these rows, as if the others were not there
+        (the shooter's paths in grid media, without gathering them).
+    out : (N,) float64, if given: written (at the `where` rows) and returned.
     tally : if given, gets "tentative" (tentative collisions drawn), "rounds" (iterations
-    of the loop, the longest path's count) and "outside" (paths with none of their box
-    ahead) added.
+        of the loop, the longest path's count) and "outside" (paths with none of their box
+        ahead) added.
     """
     n = len(origins)
-    out = np.full(n, np.inf)
+    out = np.full(n, np.inf) if out is None else out
+    where = np.ones(n, bool) if where is None else np.ascontiguousarray(where, bool)
     voxels, offsets, shapes = media.grid_voxels
     rounds, tentative, outside = _track(
-        rng, np.ascontiguousarray(tmax, float), np.ascontiguousarray(media.majorant, float),
-        np.ascontiguousarray(origins, float), np.ascontiguousarray(directions, float),
-        np.ascontiguousarray(medium, np.int64), np.ascontiguousarray(media.sigma_t[:, 0], float),
-        voxels, offsets, shapes, np.ascontiguousarray(media.grid_min, float),
-        np.ascontiguousarray(media.grid_max, float), out, MAX_TENTATIVE)
+        rng, where, np.ascontiguousarray(tmax, float),
+        np.ascontiguousarray(media.majorant, float), np.ascontiguousarray(origins, float),
+        np.ascontiguousarray(directions, float), np.ascontiguousarray(medium, np.int64),
+        np.ascontiguousarray(media.sigma_t[:, 0], float), voxels, offsets, shapes,
+        np.ascontiguousarray(media.grid_min, float), np.ascontiguousarray(media.grid_max, float),
+        out, MAX_TENTATIVE)
     if tally is not None:
         tally["tentative"] = tally.get("tentative", 0) + tentative
         tally["rounds"] = max(tally.get("rounds", 0), rounds)
@@ -100,12 +106,12 @@ def _density(voxels, offset, shape, box_min, box_max, x, y, z):
 
 
 @_jit
-def _track(rng, tmax, majorant, origins, directions, medium, sigma_scale, voxels, offsets,
-           shapes, grid_min, grid_max, out, max_rounds):
-    """delta_track's loop (in place on out): returns (rounds, tentative collisions, paths
-    with none of their box ahead). A path starts where its ray enters its medium's grid box
-    (`media.box_span`; zero density before it, so skipping it changes nothing) and stops at
-    tmax or where the ray leaves the box."""
+def _track(rng, where, tmax, majorant, origins, directions, medium, sigma_scale, voxels,
+           offsets, shapes, grid_min, grid_max, out, max_rounds):
+    """delta_track's loop over the rows `where` (in place on out): returns (rounds, tentative
+    collisions, paths with none of their box ahead). A path starts where its ray enters its
+    medium's grid box (`media.box_span`; zero density before it, so skipping it changes
+    nothing) and stops at tmax or where the ray leaves the box."""
     n = len(origins)
     t = np.empty(n)
     end = np.empty(n)
@@ -113,6 +119,9 @@ def _track(rng, tmax, majorant, origins, directions, medium, sigma_scale, voxels
     n_live = 0
     outside = 0
     for i in range(n):
+        if not where[i]:
+            continue
+        out[i] = np.inf
         m = medium[i]
         near, far = -np.inf, np.inf
         for k in range(3):

@@ -51,6 +51,27 @@ def test_delta_tracking_transmittance_matches_ray_marching(tmp_path):
     assert marched.min() < 0.7  # the rays really cross smoke
 
 
+def test_delta_tracking_some_rows_in_place_is_tracking_those_rows(tmp_path):
+    """`where` and `out`, as the shooter tracks its paths in grid media: the same distances
+    as tracking the gathered rows, from the same numbers, and the other rows left alone."""
+    media = prepare(smoke_scene(tmp_path)).media
+    rng = np.random.default_rng(8)
+    n = 600
+    origins = rng.uniform([-1, 0, -1], [1, 2, 1], size=(n, 3))
+    dirs = rng.normal(size=(n, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    tmax = rng.uniform(0.2, 3.0, n)
+    where = rng.random(n) < 0.4
+    medium = np.zeros(n, int)
+    gathered = delta_track(media, medium[where], origins[where], dirs[where], tmax[where],
+                           np.random.default_rng(3))
+    out = np.full(n, -7.0)
+    in_place = delta_track(media, medium, origins, dirs, tmax, np.random.default_rng(3),
+                           where=where, out=out)
+    assert in_place is out and np.isfinite(gathered).any()
+    assert np.array_equal(out[where], gathered) and np.all(out[~where] == -7.0)
+
+
 def test_constant_grid_renders_like_the_homogeneous_medium(tmp_path):
     # Long beams (homogeneous) and delta-tracked short beams (grid) estimate the same
     # radiance with different noise. The passes are independent, so each 4×4-pixel block's
