@@ -48,6 +48,8 @@ from beamviz.scene.prepare import (
     VACUUM,
 )
 from beamviz.shoot.media import EXP_LIMIT
+from beamviz.shoot.rng import path_stream
+from beamviz.shoot.tracking import track_path
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
 TWO_PI = 2.0 * np.pi
@@ -58,9 +60,6 @@ TWO_PI = 2.0 * np.pi
 ESCAPED, COLLIDED, CRACKED, AT_SURFACE, CROSSED_NULL = 0, 1, 2, 3, 4
 # Rows of a block's ledger (per channel); rows 5-9 hold their rounding errors (`_book`).
 L_MEDIUM, L_SURFACE, L_ESCAPED, L_TRUNCATED, L_ROULETTE = 0, 1, 2, 3, 4
-# What a call of `step` does: the whole step, only the free flight (STEP_FLIGHT), or all but
-# the free flight (STEP_MOVE), where grid media are delta-tracked in between.
-STEP_WHOLE, STEP_FLIGHT, STEP_MOVE = 0, 1, 2
 # Paths of a step per row of its energy ledger: path i books into row i // LEDGER_BLOCK, so
 # the sums do not depend on how the step is cut into ranges, as long as no two ranges share
 # a block (the ranges of a step start at multiples of it).
@@ -319,9 +318,10 @@ def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_med
 
 
 @_jit
-def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, diff, coherent,
-         t, tri, u, end, d, leaked, grid, state, alive, crossed, to_front,
+def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, initial_max,
+         diff, coherent, t, tri, u, end, d, leaked, state, alive, crossed, to_front,
          sigma_t, sigma_s, grey, scatters, g, heterogeneous, bound_min, bound_max,
+         majorant, voxels, grid_offsets, grid_shapes, grid_min, grid_max,
          triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo, ior,
          front_medium, back_medium, box_of, has_box, box_min, box_max,
          eps, store_beams, store_points, store_photons, adaptive, width_fixed, width_min,
@@ -329,16 +329,17 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
          beam_origin, beam_dir, beam_length, beam_power, beam_medium, beam_bounce, beam_path,
          beam_width, point_pos, point_dir, point_power, point_medium, point_bounce,
          ph_pos, ph_normal, ph_dir, ph_power, ph_surface, ph_bounce):
-    """One wavefront step of the paths in [lo, hi), after their casts (`t`, `tri`; `u` the
-    step's random numbers), path by path. Path i books its power in
+    """One wavefront step (`step_index`) of the paths in [lo, hi), after their casts (`t`,
+    `tri`; `u` the step's random numbers), path by path. Path i books its power in
     `ledger[i // LEDGER_BLOCK]`. A path stores at most one beam, point and surface photon
     per step: the range's beams go to rows `beam_row + lo` on, its points and photons to
     rows `lo` on. Returns (beams, points, surface photons, paths that left their medium
-    through a crack: state CRACKED, beams the firewall dropped as non-finite, and as empty).
+    through a crack: state CRACKED, beams the firewall dropped as non-finite, and as empty,
+    delta tracking's tentative collisions, and its paths with none of their grid ahead).
 
-    1. The free flight: where the segment ends, and the free-flight distance in a
-       homogeneous medium (`phase` STEP_FLIGHT does only this; STEP_MOVE all but this,
-       for grid media, which the caller delta-tracks in between).
+    1. The free flight: where the segment ends, and the free-flight distance: sampled in a
+       homogeneous medium, delta-tracked in a grid medium (`tracking.track_path`, from
+       the path's stream of this step: `rng.path_stream(track_key, path, step_index)`).
     2. The medium: store the path's beam, then move it through its medium: pass-through
        weight, or collision weight and a new HG direction (with a photon point when asked).
        Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the absorbed and
@@ -368,44 +369,48 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
     nph = lo
     cracked = 0
     dropped_nonfinite = dropped_empty = 0
+    tentative = outside = 0
     for i in range(lo, hi):
         block = i // LEDGER_BLOCK
         m = medium[i]
-        if phase != STEP_MOVE:
-            # Where the segment ends (`end`: the surface hit, or the medium's bounds for a
-            # path that left through a crack, `leaked`), and the free-flight distance `d`
-            # in a homogeneous medium (inf outside media; grid media, flagged in `grid`,
-            # are tracked by the caller).
-            end[i] = t[i]
-            d[i] = np.inf
-            leaked[i] = False
-            grid[i] = False
-            if m != VACUUM:
-                near, far = _slab(-np.inf, np.inf, bound_min[m, 0], bound_max[m, 0],
-                                  pos[i, 0], dirs[i, 0], eps)
-                near, far = _slab(near, far, bound_min[m, 1], bound_max[m, 1], pos[i, 1],
-                                  dirs[i, 1], eps)
-                near, far = _slab(near, far, bound_min[m, 2], bound_max[m, 2], pos[i, 2],
-                                  dirs[i, 2], eps)
-                bound = _box_exit(near, far)
-                if bound < t[i]:
-                    leaked[i] = True
-                    end[i] = bound
-                if heterogeneous[m]:
-                    grid[i] = True
-                else:
-                    channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
-                    s = sigma_t[m, channel]
-                    d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
-            if phase == STEP_FLIGHT:
-                continue
+        # Where the segment ends (`end`: the surface hit, or the medium's bounds for a path
+        # that left through a crack, `leaked`), and the free-flight distance `d` (inf
+        # outside media).
+        end[i] = t[i]
+        d[i] = np.inf
+        leaked[i] = False
+        in_grid = False
+        if m != VACUUM:
+            near, far = _slab(-np.inf, np.inf, bound_min[m, 0], bound_max[m, 0],
+                              pos[i, 0], dirs[i, 0], eps)
+            near, far = _slab(near, far, bound_min[m, 1], bound_max[m, 1], pos[i, 1],
+                              dirs[i, 1], eps)
+            near, far = _slab(near, far, bound_min[m, 2], bound_max[m, 2], pos[i, 2],
+                              dirs[i, 2], eps)
+            bound = _box_exit(near, far)
+            if bound < t[i]:
+                leaked[i] = True
+                end[i] = bound
+            if heterogeneous[m]:
+                # The beam is short, ending at the delta-tracked collision: Tr_b / pdf = 1.
+                in_grid = True
+                d[i], drawn, missed = track_path(
+                    path_stream(track_key, path[i], step_index), end[i], m, pos[i, 0],
+                    pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1], dirs[i, 2], majorant,
+                    sigma_t, voxels, grid_offsets, grid_shapes, grid_min, grid_max)
+                tentative += drawn
+                outside += missed
+            else:
+                channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
+                s = sigma_t[m, channel]
+                d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
         if m == VACUUM:
             state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
             if state[i] == ESCAPED:
                 for c in range(3):
                     _book(ledger, block, L_ESCAPED, c, power[i, c])
         else:
-            length = min(d[i], end[i]) if grid[i] else end[i]
+            length = min(d[i], end[i]) if in_grid else end[i]
             if scatters[m] and length > 0 and store_beams:
                 verdict = beam_verdict(pos[i, 0], pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1],
                                        dirs[i, 2], length, power[i, 0], power[i, 1],
@@ -600,11 +605,11 @@ def step(lo, hi, phase, pos, dirs, power, medium, bounce, path, initial_max, dif
                         power[i, c] = old / q
                         _book(ledger, block, L_ROULETTE, c, -(power[i, c] - old))
         alive[i] = live and (power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0)
-    if phase != STEP_FLIGHT:
-        # Crossing a surface puts the path in the medium on its far side.
-        cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
-                    back_medium, box_of, has_box, box_min, box_max, medium)
-    return nb - beam_row - lo, np_ - lo, nph - lo, cracked, dropped_nonfinite, dropped_empty
+    # Crossing a surface puts the path in the medium on its far side.
+    cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
+                back_medium, box_of, has_box, box_min, box_max, medium)
+    return (nb - beam_row - lo, np_ - lo, nph - lo, cracked, dropped_nonfinite, dropped_empty,
+            tentative, outside)
 
 
 @_jit

@@ -1,8 +1,12 @@
-"""Per-pass random streams: pass i draws from (base seed, i) whatever ran before it; and
-one draw from a stream cut into ranges that threads draw in parallel (`SplitDraws`)."""
+"""Per-pass random streams: pass i draws from (base seed, i) whatever ran before it; one
+draw from a stream cut into ranges that threads draw in parallel (`SplitDraws`); and
+counter-based numbers for work whose count per path is not known in advance (`path_stream`,
+`path_uniform`: delta tracking's tentative collisions), which any thread can draw for any
+path in any order."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 # Stream purposes, so the shooter, the camera jitter, camera-side estimator sampling, the
@@ -12,6 +16,42 @@ STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR, STREAM_SHADOW_MAP, STREAM_LENS = 
 STREAM_LIGHT_MAPS = 5
 STREAM_SHADOW_RAYS = 6
 STREAM_CAMERA_PATHS = 7
+STREAM_TRACKING = 8
+
+
+def pass_key(seed: int, pass_index: int, stream: int) -> int:
+    """A 64-bit key for one purpose of one pass, the root of its counter-based streams."""
+    return int(np.random.SeedSequence([seed, pass_index, stream]).generate_state(1, np.uint64)[0])
+
+
+# SplitMix64 (Steele, Lea and Flood 2014): a Weyl sequence of this increment through a
+# 64-bit finaliser, whose outputs pass BigCrush; counter-based, so number j of a stream is
+# one function call away.
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_TO_UNIT = 2.0 ** -53
+
+
+@numba.njit(cache=True, inline="always")
+def _mix(x):
+    x = (x ^ (x >> np.uint64(30))) * _MIX1
+    x = (x ^ (x >> np.uint64(27))) * _MIX2
+    return x ^ (x >> np.uint64(31))
+
+
+@numba.njit(cache=True, inline="always")
+def path_stream(key, path, step):
+    """The stream of light path `path` (its index in the pass) in wavefront step `step`
+    (< 2²⁴) of the pass whose key is `key` (`pass_key`)."""
+    return _mix(np.uint64(key) ^ _mix((np.uint64(path) << np.uint64(24)) | np.uint64(step)))
+
+
+@numba.njit(cache=True, inline="always")
+def path_uniform(stream, j):
+    """Number j (0, 1, ...) of `stream`, uniform in [0, 1) with 53 random bits."""
+    x = _mix(stream + (np.uint64(j) + np.uint64(1)) * _GAMMA)
+    return float(x >> np.uint64(11)) * _TO_UNIT
 
 
 def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:

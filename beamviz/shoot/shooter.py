@@ -42,8 +42,7 @@ from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import STREAM_SHOOT, SplitDraws, pass_rng
-from beamviz.shoot.tracking import delta_track
+from beamviz.shoot.rng import STREAM_SHOOT, STREAM_TRACKING, SplitDraws, pass_key, pass_rng
 
 log = logging.getLogger(__name__)
 
@@ -304,15 +303,17 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     mtab = prepared.media
     stab = prepared.surfaces
     boxes = [md.box for md in prepared.scene.media]
-    heterogeneous = np.ascontiguousarray(mtab.heterogeneous, bool)
     eps = prepared.ray_epsilon
-    # What kernels.step reads of the scene, in its order (the media, the surfaces, and what
-    # PreparedScene.medium_across reads).
+    voxels, grid_offsets, grid_shapes = mtab.grid_voxels
+    # What kernels.step reads of the scene, in its order (the media, their grids, the
+    # surfaces, and what PreparedScene.medium_across reads).
     scene = (
         np.ascontiguousarray(mtab.sigma_t, float), np.ascontiguousarray(mtab.sigma_s, float),
         np.ascontiguousarray(mtab.grey, bool), np.ascontiguousarray(mtab.scatters, bool),
-        np.ascontiguousarray(mtab.g, float), heterogeneous,
+        np.ascontiguousarray(mtab.g, float), np.ascontiguousarray(mtab.heterogeneous, bool),
         np.ascontiguousarray(mtab.bound_min, float), np.ascontiguousarray(mtab.bound_max, float),
+        np.ascontiguousarray(mtab.majorant, float), voxels, grid_offsets, grid_shapes,
+        np.ascontiguousarray(mtab.grid_min, float), np.ascontiguousarray(mtab.grid_max, float),
         np.ascontiguousarray(prepared.triangle_surface, np.int64),
         np.ascontiguousarray(prepared.triangle_normal, float),
         np.ascontiguousarray(prepared.triangles, float),
@@ -336,17 +337,17 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     u_rows = np.empty((n_paths, 6))
     t, end, d = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
     tri, state = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
-    leaked, grid, alive, crossed, to_front = (np.empty(n_paths, bool) for _ in range(5))
+    leaked, alive, crossed, to_front = (np.empty(n_paths, bool) for _ in range(4))
     # What kernels.step reads and writes of the paths, in its order.
     rows = (paths.pos, paths.dir, paths.power, paths.medium, paths.bounce, paths.path,
             paths.initial_max, paths.diff, paths.coherent, t, tri, u_rows, end, d, leaked,
-            grid, state, alive, crossed, to_front)
+            state, alive, crossed, to_front)
     points: list[PointBatch] = []
     # A pass at 10⁴ paths takes 3.7 times the first step's blocks over all its steps.
     ledger_blocks = _LedgerBlocks(4 * -(-n_paths // kernels.LEDGER_BLOCK))
     photons: list[SurfacePhotonBatch] = []
-    tally: dict[str, int] = {}
-    leaked_paths = dropped_nonfinite = dropped_empty = 0
+    leaked_paths = dropped_nonfinite = dropped_empty = tentative = outside = 0
+    track_key = np.uint64(pass_key(settings.seed, pass_index, STREAM_TRACKING))
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 
@@ -357,12 +358,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         gens[0].random(out=u_rows[lo:hi])
         t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
 
-    # Without grid media no path is delta-tracked between a range's free flight and its
-    # move, so the flight runs in the same sweep as the move.
-    grid_media = bool(heterogeneous.any())
-    phase = kernels.STEP_MOVE if grid_media else kernels.STEP_WHOLE
-
-    for _ in range(MAX_STEPS):
+    for step_index in range(MAX_STEPS):
         n = paths.n
         if n == 0:
             break
@@ -370,35 +366,19 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         ledger_rows = ledger_blocks.take(-(-n // kernels.LEDGER_BLOCK))
         beam_row = beams.reserve(n if store_beams else 0)
 
-        def move(r, ledger_rows=ledger_rows, beam_row=beam_row, phase=phase):
-            return kernels.step(r[0], r[1], phase, *rows, *scene, ledger_rows, beam_row,
-                                *beams.columns, *out.point, *out.photon)
-
-        def cast_move(job, move=move):
+        def cast_move(job, step_index=step_index, ledger_rows=ledger_rows, beam_row=beam_row):
             cast(*job)
-            return move(job[0])
+            lo, hi = job[0]
+            return kernels.step(lo, hi, step_index, track_key, *rows, *scene, ledger_rows,
+                                beam_row, *beams.columns, *out.point, *out.photon)
 
-        def cast_flight(job, move=move):
-            cast(*job)
-            move(job[0], phase=kernels.STEP_FLIGHT)
-
-        jobs = list(zip(ranges, streams.split(ranges, 6), strict=True))
-        if grid_media:
-            team.run(cast_flight, jobs)
-            streams.done(ranges, 6)
-            in_grid = grid[:n]
-            if in_grid.any():
-                # In grid media the beam is short, ending at the delta-tracked collision,
-                # so Tr_b / pdf = 1 (the same random stream order as ever: after u).
-                delta_track(mtab, med[:n], pos[:n], dirs[:n], end[:n], rng, tally,
-                            where=in_grid, out=d[:n])
-            counts = team.run(move, ranges)
-        else:
-            counts = team.run(cast_move, jobs)
-            streams.done(ranges, 6)
+        counts = team.run(cast_move, list(zip(ranges, streams.split(ranges, 6), strict=True)))
+        streams.done(ranges, 6)
         beams.close_gaps(ranges, counts)
         dropped_nonfinite += sum(c[4] for c in counts)
         dropped_empty += sum(c[5] for c in counts)
+        tentative += sum(c[6] for c in counts)
+        outside += sum(c[7] for c in counts)
         out.collect(ranges, counts, points, photons)
 
         # A medium always ends at a surface inside its bounds. A path that went past
@@ -428,7 +408,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         log.warning("pass %d: %d beams with non-finite values dropped", pass_index,
                     batch.dropped_nonfinite)
     counters = {"Shooter/paths leaked through cracks": leaked_paths,
-                "Delta tracking/tentative collisions": tally.get("tentative", 0),
-                "Delta tracking/paths outside their grid": tally.get("outside", 0)}
+                "Delta tracking/tentative collisions": tentative,
+                "Delta tracking/paths outside their grid": outside}
     return ShotPass(batch, ledger, n_paths, PointBatch.concatenate(points),
                     SurfacePhotonBatch.concatenate(photons or []), counters)

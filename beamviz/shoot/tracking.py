@@ -3,9 +3,10 @@
 Delta tracking draws tentative collisions against the medium's majorant σ̄ = σt·max(density)
 and accepts one with probability σt(x)/σ̄, which samples the true free-flight distribution
 without ever evaluating the transmittance; the light paths then carry short beams whose
-Tr_b/pdf ratio is exactly 1 (docs/theory.md §2.11). The tracking loop is compiled (numba):
-in numpy each round was a dozen gathers over the live paths, 58 ms of a 77 ms smoke_shaft
-pass (BENCHMARKS.md "Grid maps on the GPU").
+Tr_b/pdf ratio is exactly 1 (docs/theory.md §2.11). A path's tentative collisions draw from
+its own counter-based stream (`rng.path_stream`: the pass, the path and the wavefront step),
+so `track_path` runs inside the shooter's step kernel, on every thread, and the collisions
+do not depend on how the paths are cut into ranges.
 """
 
 from __future__ import annotations
@@ -16,46 +17,36 @@ import numba
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.rng import path_stream, path_uniform
 
 MAX_TENTATIVE = 100_000  # tentative collisions per path before giving up (never reached
 #                          unless the majorant is far above the density everywhere)
 
 
 def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
-                directions: np.ndarray, tmax: np.ndarray, rng: np.random.Generator,
-                tally: dict[str, int] | None = None, *, where: np.ndarray | None = None,
-                out: np.ndarray | None = None) -> np.ndarray:
-    """Collision distances (N,) in grid media, inf where the path reaches tmax first.
+                directions: np.ndarray, tmax: np.ndarray, key: int, *,
+                paths: np.ndarray | None = None, step: int = 0,
+                tally: dict[str, int] | None = None) -> np.ndarray:
+    """Collision distances (N,) in grid media, inf where the path reaches tmax first: the
+    rays' `track_path`, row i as light path paths[i] (default i) of wavefront step `step` of
+    the pass whose key is `key` (`rng.pass_key`), as the shooter's kernel tracks them.
 
-    Tracking runs only where the ray is inside its medium's grid box: the density is zero
-    outside it, so no tentative collision there could be accepted. This also ends at once a
-    path whose medium id is stale (it left the box through a crack in the geometry, and
-    `tmax` may be inf), which would otherwise draw MAX_TENTATIVE rejected collisions.
-
-    Each round draws two numbers per live path, in path order (the numbers of
-    `rng.random((live, 2))`), so the result depends only on the generator's state.
-
-    where : (N,) bool, if given: track only these rows, as if the others were not there
-        (the shooter's paths in grid media, without gathering them).
-    out : (N,) float64, if given: written (at the `where` rows) and returned.
-    tally : if given, gets "tentative" (tentative collisions drawn), "rounds" (iterations
-        of the loop, the longest path's count) and "outside" (paths with none of their box
-        ahead) added.
+    tally : if given, gets "tentative" (tentative collisions drawn) and "outside" (paths
+        with none of their box ahead) added.
     """
     n = len(origins)
-    out = np.full(n, np.inf) if out is None else out
-    where = np.ones(n, bool) if where is None else np.ascontiguousarray(where, bool)
+    paths = np.arange(n) if paths is None else np.ascontiguousarray(paths, np.int64)
+    out = np.empty(n)
     voxels, offsets, shapes = media.grid_voxels
-    rounds, tentative, outside = _track(
-        rng, where, np.ascontiguousarray(tmax, float),
-        np.ascontiguousarray(media.majorant, float), np.ascontiguousarray(origins, float),
-        np.ascontiguousarray(directions, float), np.ascontiguousarray(medium, np.int64),
-        np.ascontiguousarray(media.sigma_t[:, 0], float), voxels, offsets, shapes,
+    tentative, outside = _track(
+        np.uint64(key), step, paths, np.ascontiguousarray(tmax, float),
+        np.ascontiguousarray(origins, float), np.ascontiguousarray(directions, float),
+        np.ascontiguousarray(medium, np.int64), np.ascontiguousarray(media.majorant, float),
+        np.ascontiguousarray(media.sigma_t, float), voxels, offsets, shapes,
         np.ascontiguousarray(media.grid_min, float), np.ascontiguousarray(media.grid_max, float),
-        out, MAX_TENTATIVE)
+        out)
     if tally is not None:
         tally["tentative"] = tally.get("tentative", 0) + tentative
-        tally["rounds"] = max(tally.get("rounds", 0), rounds)
         tally["outside"] = tally.get("outside", 0) + outside
     return out
 
@@ -105,62 +96,55 @@ def _density(voxels, offset, shape, box_min, box_max, x, y, z):
     return out
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxels, offsets,
+               shapes, grid_min, grid_max):
+    """Delta tracking of the ray o + t d in grid medium m up to tmax, drawing from `stream`
+    (`rng.path_stream`; numbers 2k and 2k + 1 for tentative collision k): (the collision
+    distance, inf if the ray reaches tmax first; tentative collisions drawn; 1 if none of
+    the grid box is ahead, else 0).
+
+    Tracking runs only where the ray is inside its medium's grid box (`media.box_span`): the
+    density is zero outside it, so no tentative collision there could be accepted. This
+    also ends at once a path whose medium id is stale (it left the box through a crack in
+    the geometry, and `tmax` may be inf), which would otherwise draw MAX_TENTATIVE rejected
+    collisions."""
+    near, far = -np.inf, np.inf
+    near, far = _span_axis(near, far, grid_min[m, 0], grid_max[m, 0], o0, d0)
+    near, far = _span_axis(near, far, grid_min[m, 1], grid_max[m, 1], o1, d1)
+    near, far = _span_axis(near, far, grid_min[m, 2], grid_max[m, 2], o2, d2)
+    t = max(near, 0.0)
+    end = min(tmax, far)
+    if not end > t:
+        return np.inf, 0, 1
+    bound = majorant[m]
+    if not bound > 0:
+        return np.inf, 0, 0
+    for k in range(MAX_TENTATIVE):
+        t += -np.log1p(-path_uniform(stream, 2 * k)) / bound
+        if not t < end:
+            return np.inf, k + 1, 0
+        density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
+                           o0 + d0 * t, o1 + d1 * t, o2 + d2 * t)
+        if path_uniform(stream, 2 * k + 1) * bound < sigma_t[m, 0] * density:
+            return t, k + 1, 0
+    return np.inf, MAX_TENTATIVE, 0
+
+
 @_jit
-def _track(rng, where, tmax, majorant, origins, directions, medium, sigma_scale, voxels,
-           offsets, shapes, grid_min, grid_max, out, max_rounds):
-    """delta_track's loop over the rows `where` (in place on out): returns (rounds, tentative
-    collisions, paths with none of their box ahead). A path starts where its ray enters its
-    medium's grid box (`media.box_span`; zero density before it, so skipping it changes
-    nothing) and stops at tmax or where the ray leaves the box."""
-    n = len(origins)
-    t = np.empty(n)
-    end = np.empty(n)
-    live = np.empty(n, np.int64)
-    n_live = 0
-    outside = 0
-    for i in range(n):
-        if not where[i]:
-            continue
-        out[i] = np.inf
-        m = medium[i]
-        near, far = -np.inf, np.inf
-        for k in range(3):
-            near, far = _span_axis(near, far, grid_min[m, k], grid_max[m, k], origins[i, k],
-                                   directions[i, k])
-        t[i] = max(near, 0.0)
-        end[i] = min(tmax[i], far)
-        if not end[i] > t[i]:
-            outside += 1
-        elif majorant[m] > 0:
-            live[n_live] = i
-            n_live += 1
-    rounds = 0
+def _track(key, step, paths, tmax, origins, directions, medium, majorant, sigma_t, voxels,
+           offsets, shapes, grid_min, grid_max, out):
+    """delta_track's loop (into out): returns (tentative collisions, paths outside)."""
     tentative = 0
-    for _ in range(max_rounds):
-        if n_live == 0:
-            break
-        rounds += 1
-        tentative += n_live
-        kept = 0
-        for k in range(n_live):
-            i = live[k]
-            m = medium[i]
-            u0 = rng.random()
-            u1 = rng.random()
-            t[i] += -np.log1p(-u0) / majorant[m]
-            if not t[i] < end[i]:
-                continue
-            density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
-                               origins[i, 0] + directions[i, 0] * t[i],
-                               origins[i, 1] + directions[i, 1] * t[i],
-                               origins[i, 2] + directions[i, 2] * t[i])
-            if u1 * majorant[m] < sigma_scale[m] * density:
-                out[i] = t[i]
-            else:
-                live[kept] = i
-                kept += 1
-        n_live = kept
-    return rounds, tentative, outside
+    outside = 0
+    for i in range(len(origins)):
+        out[i], drawn, missed = track_path(
+            path_stream(key, paths[i], step), tmax[i], medium[i], origins[i, 0],
+            origins[i, 1], origins[i, 2], directions[i, 0], directions[i, 1],
+            directions[i, 2], majorant, sigma_t, voxels, offsets, shapes, grid_min, grid_max)
+        tentative += drawn
+        outside += missed
+    return tentative, outside
 
 
 def grid_sigma_t(media: MediaTable, points: np.ndarray) -> np.ndarray:

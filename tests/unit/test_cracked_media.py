@@ -92,20 +92,21 @@ def test_delta_tracking_outside_the_grid_stops_at_once(tmp_path):
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     tally: dict[str, int] = {}
     out = delta_track(prepared.media, np.zeros(n, int), origins, dirs, np.full(n, np.inf),
-                      rng, tally)
+                      3, tally=tally)
     assert np.all(np.isinf(out))
-    assert tally == {"tentative": 0, "rounds": 0, "outside": n}
+    assert tally == {"tentative": 0, "outside": n}
     # From inside with no surface ahead: collisions only inside the box, survival e^{-σt ℓ}.
     origins = np.broadcast_to(LIGHT, (n, 3))
     dirs = np.broadcast_to([0.0, 1.0, 0.0], (n, 3))
     tally = {}
     out = delta_track(prepared.media, np.zeros(n, int), origins, dirs, np.full(n, np.inf),
-                      rng, tally)
+                      4, tally=tally)
     survived = np.isinf(out).mean()
     expected = np.exp(-SIGMA * (HI[1] - LIGHT[1]))
     assert abs(survived - expected) < 4 * np.sqrt(expected * (1 - expected) / n)
     assert np.all(out[np.isfinite(out)] < HI[1] - LIGHT[1])
-    assert tally["rounds"] < 100  # about σt ℓ + a few, not MAX_TENTATIVE
+    # Unit density: the first tentative collision is accepted, or lies past the box.
+    assert tally == {"tentative": n, "outside": 0}
 
 
 def test_grid_path_through_a_crack_stops_tracking_at_the_box(tmp_path):

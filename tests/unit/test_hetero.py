@@ -12,6 +12,8 @@ from beamviz.render_cpu import CpuBackend
 from beamviz.scene.density import trilinear
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
+from beamviz.shoot.lights import sample_emission
+from beamviz.shoot.rng import STREAM_TRACKING, pass_key, pass_rng
 from beamviz.shoot.shooter import shoot_pass
 from beamviz.shoot.tracking import delta_track, march_optical_depth, march_step
 from tests.hetero_scenes import BASE, constant_grid_scene, homogeneous_scene, smoke_scene
@@ -44,32 +46,32 @@ def test_delta_tracking_transmittance_matches_ray_marching(tmp_path):
                                           step=march_step(media, 0.05)))
     o = np.repeat(origins, trials, axis=0)
     d = np.repeat(dirs, trials, axis=0)
-    hit = delta_track(media, np.zeros(len(o), int), o, d, np.repeat(length, trials), rng)
+    hit = delta_track(media, np.zeros(len(o), int), o, d, np.repeat(length, trials), 5)
     survived = np.isinf(hit).reshape(rays, trials).mean(axis=1)
     std = np.sqrt(marched * (1 - marched) / trials)
     assert np.all(np.abs(survived - marched) < 4 * std + 1e-3), (survived, marched)
     assert marched.min() < 0.7  # the rays really cross smoke
 
 
-def test_delta_tracking_some_rows_in_place_is_tracking_those_rows(tmp_path):
-    """`where` and `out`, as the shooter tracks its paths in grid media: the same distances
-    as tracking the gathered rows, from the same numbers, and the other rows left alone."""
-    media = prepare(smoke_scene(tmp_path)).media
-    rng = np.random.default_rng(8)
-    n = 600
-    origins = rng.uniform([-1, 0, -1], [1, 2, 1], size=(n, 3))
-    dirs = rng.normal(size=(n, 3))
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    tmax = rng.uniform(0.2, 3.0, n)
-    where = rng.random(n) < 0.4
-    medium = np.zeros(n, int)
-    gathered = delta_track(media, medium[where], origins[where], dirs[where], tmax[where],
-                           np.random.default_rng(3))
-    out = np.full(n, -7.0)
-    in_place = delta_track(media, medium, origins, dirs, tmax, np.random.default_rng(3),
-                           where=where, out=out)
-    assert in_place is out and np.isfinite(gathered).any()
-    assert np.array_equal(out[where], gathered) and np.all(out[~where] == -7.0)
+def test_the_shooter_tracks_each_path_in_its_own_stream(tmp_path):
+    """The step kernel's collisions in grid media are delta_track's for the same pass key,
+    path and step: the first beams of smoke lit from inside end where delta_track puts each
+    path's collision (or at the surface), on one thread or two, whatever ran before."""
+    prepared = prepare(smoke_scene(tmp_path))
+    n = 3000
+    emission = sample_emission(prepared.lights, pass_rng(prepared.settings.seed, 2), n)
+    for threads in (1, 2):
+        beams = shoot_pass(prepared, 2, n, threads=threads).beams
+        first = beams.data[beams["bounce"] == 0]
+        first = first[np.isin(first["path"], np.flatnonzero(emission.medium == 0))]
+        first = first[np.unique(first["path"], return_index=True)[1]]  # each path's first
+        key = pass_key(prepared.settings.seed, 2, STREAM_TRACKING)
+        tracked = delta_track(prepared.media, first["medium"], first["origin"],
+                              first["direction"], np.full(len(first), np.inf), key,
+                              paths=first["path"], step=0)
+        collided = tracked <= first["length"]
+        assert len(first) > n // 2 and 0.2 < collided.mean() < 0.95
+        np.testing.assert_array_equal(first["length"][collided], tracked[collided])
 
 
 def test_constant_grid_renders_like_the_homogeneous_medium(tmp_path):
