@@ -48,7 +48,7 @@ from beamviz.scene.prepare import (
     VACUUM,
 )
 from beamviz.shoot.media import EXP_LIMIT
-from beamviz.shoot.rng import path_stream
+from beamviz.shoot.rng import path_stream, path_uniform
 from beamviz.shoot.tracking import track_path
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
@@ -318,8 +318,8 @@ def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_med
 
 
 @_jit
-def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, initial_max,
-         diff, coherent, t, tri, u, end, d, leaked, state, alive, crossed, to_front,
+def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initial_max,
+         diff, coherent, t, tri, end, d, leaked, state, alive, crossed, to_front,
          sigma_t, sigma_s, grey, scatters, g, heterogeneous, bound_min, bound_max,
          majorant, voxels, grid_offsets, grid_shapes, grid_min, grid_max,
          triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo, ior,
@@ -330,7 +330,10 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
          beam_width, point_pos, point_dir, point_power, point_medium, point_bounce,
          ph_pos, ph_normal, ph_dir, ph_power, ph_surface, ph_bounce):
     """One wavefront step (`step_index`) of the paths in [lo, hi), after their casts (`t`,
-    `tri`; `u` the step's random numbers), path by path. Path i books its power in
+    `tri`), path by path. Path p draws the numbers it needs from its stream of the step,
+    `rng.path_stream(key, p, step_index)`: 0 the channel of the free flight, 1 its
+    distance, 2-3 a new direction (HG or diffuse), 4 the Fresnel choice, 5 roulette, and
+    delta tracking's from tracking.FIRST_TRACKING_NUMBER on. Path i books its power in
     `ledger[i // LEDGER_BLOCK]`. A path stores at most one beam, point and surface photon
     per step: the range's beams go to rows `beam_row + lo` on, its points and photons to
     rows `lo` on. Returns (beams, points, surface photons, paths that left their medium
@@ -338,8 +341,7 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
     delta tracking's tentative collisions, and its paths with none of their grid ahead).
 
     1. The free flight: where the segment ends, and the free-flight distance: sampled in a
-       homogeneous medium, delta-tracked in a grid medium (`tracking.track_path`, from
-       the path's stream of this step: `rng.path_stream(track_key, path, step_index)`).
+       homogeneous medium, delta-tracked in a grid medium (`tracking.track_path`).
     2. The medium: store the path's beam, then move it through its medium: pass-through
        weight, or collision weight and a new HG direction (with a photon point when asked).
        Sets `state` (ESCAPED, COLLIDED, CRACKED, AT_SURFACE) and books the absorbed and
@@ -373,6 +375,7 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
     for i in range(lo, hi):
         block = i // LEDGER_BLOCK
         m = medium[i]
+        stream = path_stream(key, path[i], step_index)
         # Where the segment ends (`end`: the surface hit, or the medium's bounds for a path
         # that left through a crack, `leaked`), and the free-flight distance `d` (inf
         # outside media).
@@ -395,15 +398,15 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
                 # The beam is short, ending at the delta-tracked collision: Tr_b / pdf = 1.
                 in_grid = True
                 d[i], drawn, missed = track_path(
-                    path_stream(track_key, path[i], step_index), end[i], m, pos[i, 0],
+                    stream, end[i], m, pos[i, 0],
                     pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1], dirs[i, 2], majorant,
                     sigma_t, voxels, grid_offsets, grid_shapes, grid_min, grid_max)
                 tentative += drawn
                 outside += missed
             else:
-                channel = 0 if grey[m] else min(int(u[i, 0] * 3), 2)
+                channel = 0 if grey[m] else min(int(path_uniform(stream, 0) * 3), 2)
                 s = sigma_t[m, channel]
-                d[i] = -math.log1p(-u[i, 1]) / s if s > 0 else np.inf
+                d[i] = -math.log1p(-path_uniform(stream, 1)) / s if s > 0 else np.inf
         if m == VACUUM:
             state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
             if state[i] == ESCAPED:
@@ -460,9 +463,9 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
                     point_medium[np_] = m
                     point_bounce[np_] = bounce[i]
                     np_ += 1
-                cos = _hg_cos(g[m], u[i, 2])
+                cos = _hg_cos(g[m], path_uniform(stream, 2))
                 dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(dirs[i, 0], dirs[i, 1], dirs[i, 2],
-                                                             cos, TWO_PI * u[i, 3])
+                                                             cos, TWO_PI * path_uniform(stream, 3))
                 if adaptive:
                     coherent[i] = False
                 state[i] = COLLIDED
@@ -521,8 +524,8 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
                     ph_surface[nph] = surf
                     ph_bounce[nph] = bounce[i]
                     nph += 1
-                cos_out_s = math.sqrt(u[i, 2])
-                o0, o1, o2 = _around(s0, s1, s2, cos_out_s, TWO_PI * u[i, 3])
+                cos_out_s = math.sqrt(path_uniform(stream, 2))
+                o0, o1, o2 = _around(s0, s1, s2, cos_out_s, TWO_PI * path_uniform(stream, 3))
                 dirs[i, 0], dirs[i, 1], dirs[i, 2] = o0, o1, o2
                 cos_out_g = o0 * f0 + o1 * f1 + o2 * f2
                 leave = 1.0
@@ -558,7 +561,7 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
                     f = 0.5 * (rs * rs + rp * rp)
                     if math.isnan(f):
                         f = 1.0
-                if u[i, 4] >= f:
+                if path_uniform(stream, 4) >= f:
                     cross = True
                     k2 = eta * cos_i - cos_t
                     x0, x1, x2 = eta * w0 + k2 * e0, eta * w1 + k2 * e1, eta * w2 + k2 * e2
@@ -595,7 +598,7 @@ def step(lo, hi, step_index, track_key, pos, dirs, power, medium, bounce, path, 
                 pmax = max(power[i, 0], max(power[i, 1], power[i, 2]))
                 q = pmax / initial_max[i]
                 q = 0.0 if math.isnan(q) else min(max(q, 0.0), 1.0)
-                if u[i, 5] >= q:
+                if path_uniform(stream, 5) >= q:
                     for c in range(3):
                         _book(ledger, block, L_ROULETTE, c, power[i, c])
                     live = False

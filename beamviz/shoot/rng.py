@@ -1,8 +1,9 @@
 """Per-pass random streams: pass i draws from (base seed, i) whatever ran before it; one
 draw from a stream cut into ranges that threads draw in parallel (`SplitDraws`); and
-counter-based numbers for work whose count per path is not known in advance (`path_stream`,
-`path_uniform`: delta tracking's tentative collisions), which any thread can draw for any
-path in any order."""
+counter-based numbers, one stream per light path and wavefront step (`path_stream`,
+`path_uniform`), which any thread can draw for any path in any order, and only those a path
+needs (the shooter's steps, and delta tracking's tentative collisions, whose count per path
+is not known in advance)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ STREAM_SHOOT, STREAM_CAMERA, STREAM_ESTIMATOR, STREAM_SHADOW_MAP, STREAM_LENS = 
 STREAM_LIGHT_MAPS = 5
 STREAM_SHADOW_RAYS = 6
 STREAM_CAMERA_PATHS = 7
-STREAM_TRACKING = 8
+STREAM_PATHS = 8  # the light paths' steps: counter-based, one stream per path and step
 
 
 def pass_key(seed: int, pass_index: int, stream: int) -> int:

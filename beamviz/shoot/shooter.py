@@ -42,7 +42,7 @@ from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import STREAM_SHOOT, STREAM_TRACKING, SplitDraws, pass_key, pass_rng
+from beamviz.shoot.rng import STREAM_PATHS, STREAM_SHOOT, SplitDraws, pass_key, pass_rng
 
 log = logging.getLogger(__name__)
 
@@ -334,29 +334,21 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     beams = _BeamRecords(4 * n_paths if store_beams else 0)
     out = _StepOutputs(n_paths, store_points, store_surface_photons)
     # Each step's work arrays, sized for the first (the wavefront only shrinks).
-    u_rows = np.empty((n_paths, 6))
     t, end, d = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
     tri, state = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
     leaked, alive, crossed, to_front = (np.empty(n_paths, bool) for _ in range(4))
     # What kernels.step reads and writes of the paths, in its order.
     rows = (paths.pos, paths.dir, paths.power, paths.medium, paths.bounce, paths.path,
-            paths.initial_max, paths.diff, paths.coherent, t, tri, u_rows, end, d, leaked,
+            paths.initial_max, paths.diff, paths.coherent, t, tri, end, d, leaked,
             state, alive, crossed, to_front)
     points: list[PointBatch] = []
     # A pass at 10⁴ paths takes 3.7 times the first step's blocks over all its steps.
     ledger_blocks = _LedgerBlocks(4 * -(-n_paths // kernels.LEDGER_BLOCK))
     photons: list[SurfacePhotonBatch] = []
     leaked_paths = dropped_nonfinite = dropped_empty = tentative = outside = 0
-    track_key = np.uint64(pass_key(settings.seed, pass_index, STREAM_TRACKING))
+    path_key = np.uint64(pass_key(settings.seed, pass_index, STREAM_PATHS))
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
-
-    def cast(r, gens):
-        """Range r's rows of the step's random numbers (its rows of rng.random((n, 6)),
-        drawn from its generator of `SplitDraws`), and its casts."""
-        lo, hi = r
-        gens[0].random(out=u_rows[lo:hi])
-        t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
 
     for step_index in range(MAX_STEPS):
         n = paths.n
@@ -366,14 +358,14 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
         ledger_rows = ledger_blocks.take(-(-n // kernels.LEDGER_BLOCK))
         beam_row = beams.reserve(n if store_beams else 0)
 
-        def cast_move(job, step_index=step_index, ledger_rows=ledger_rows, beam_row=beam_row):
-            cast(*job)
-            lo, hi = job[0]
-            return kernels.step(lo, hi, step_index, track_key, *rows, *scene, ledger_rows,
+        def cast_and_step(r, step_index=step_index, ledger_rows=ledger_rows,
+                          beam_row=beam_row):
+            lo, hi = r
+            t[lo:hi], tri[lo:hi] = engine.intersect(pos[lo:hi], dirs[lo:hi])
+            return kernels.step(lo, hi, step_index, path_key, *rows, *scene, ledger_rows,
                                 beam_row, *beams.columns, *out.point, *out.photon)
 
-        counts = team.run(cast_move, list(zip(ranges, streams.split(ranges, 6), strict=True)))
-        streams.done(ranges, 6)
+        counts = team.run(cast_and_step, ranges)
         beams.close_gaps(ranges, counts)
         dropped_nonfinite += sum(c[4] for c in counts)
         dropped_empty += sum(c[5] for c in counts)

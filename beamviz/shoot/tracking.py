@@ -19,6 +19,9 @@ import numpy as np
 from beamviz.scene.prepare import MediaTable
 from beamviz.shoot.rng import path_stream, path_uniform
 
+# A path's numbers in a step (rng.path_stream): 0-5 are the step's own (kernels.step: the
+# free flight, the new direction, the Fresnel choice, roulette), delta tracking's follow.
+FIRST_TRACKING_NUMBER = 6
 MAX_TENTATIVE = 100_000  # tentative collisions per path before giving up (never reached
 #                          unless the majorant is far above the density everywhere)
 
@@ -100,7 +103,8 @@ def _density(voxels, offset, shape, box_min, box_max, x, y, z):
 def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxels, offsets,
                shapes, grid_min, grid_max):
     """Delta tracking of the ray o + t d in grid medium m up to tmax, drawing from `stream`
-    (`rng.path_stream`; numbers 2k and 2k + 1 for tentative collision k): (the collision
+    (`rng.path_stream`; numbers FIRST_TRACKING_NUMBER + 2k and + 2k + 1 for tentative
+    collision k): (the collision
     distance, inf if the ray reaches tmax first; tentative collisions drawn; 1 if none of
     the grid box is ahead, else 0).
 
@@ -121,12 +125,13 @@ def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxel
     if not bound > 0:
         return np.inf, 0, 0
     for k in range(MAX_TENTATIVE):
-        t += -np.log1p(-path_uniform(stream, 2 * k)) / bound
+        t += -np.log1p(-path_uniform(stream, FIRST_TRACKING_NUMBER + 2 * k)) / bound
         if not t < end:
             return np.inf, k + 1, 0
         density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
                            o0 + d0 * t, o1 + d1 * t, o2 + d2 * t)
-        if path_uniform(stream, 2 * k + 1) * bound < sigma_t[m, 0] * density:
+        accept = path_uniform(stream, FIRST_TRACKING_NUMBER + 2 * k + 1)
+        if accept * bound < sigma_t[m, 0] * density:
             return t, k + 1, 0
     return np.inf, MAX_TENTATIVE, 0
 

@@ -13,7 +13,7 @@ from beamviz.scene.density import trilinear
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.lights import sample_emission
-from beamviz.shoot.rng import STREAM_TRACKING, pass_key, pass_rng
+from beamviz.shoot.rng import STREAM_PATHS, pass_key, pass_rng
 from beamviz.shoot.shooter import shoot_pass
 from beamviz.shoot.tracking import delta_track, march_optical_depth, march_step
 from tests.hetero_scenes import BASE, constant_grid_scene, homogeneous_scene, smoke_scene
@@ -65,7 +65,7 @@ def test_the_shooter_tracks_each_path_in_its_own_stream(tmp_path):
         first = beams.data[beams["bounce"] == 0]
         first = first[np.isin(first["path"], np.flatnonzero(emission.medium == 0))]
         first = first[np.unique(first["path"], return_index=True)[1]]  # each path's first
-        key = pass_key(prepared.settings.seed, 2, STREAM_TRACKING)
+        key = pass_key(prepared.settings.seed, 2, STREAM_PATHS)
         tracked = delta_track(prepared.media, first["medium"], first["origin"],
                               first["direction"], np.full(len(first), np.inf), key,
                               paths=first["path"], step=0)
