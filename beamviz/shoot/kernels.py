@@ -10,11 +10,12 @@ sweep over a range [lo, hi) of the wavefront, without temporaries. The kernels h
 Each kernel reproduces, per path, the numpy formulas of `shoot/media.py` (free flight, the
 one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s basis) and
 `shoot/surfaces.py` (diffuse, mirror, Fresnel dielectric), which stay the documented
-reference and are unit-tested on their own (on the bundled scenes the kernels give the
-same events as the numpy step did, with values within a few ulps: libm against numpy's
-own exp and log). `cross_media` mirrors `PreparedScene.medium_across` (tested against it);
-`emit` does the per-path arithmetic of the numpy emission it replaced, in the same order
-(the same starts, bit for bit, on the bundled scenes).
+reference and are unit-tested on their own (on the bundled scenes and from the same
+numbers, the kernels gave the same events as the numpy step, with values within a few
+ulps: libm against numpy's own exp and log). `cross_media` mirrors
+`PreparedScene.medium_across` (tested against it); `emit` does the per-path arithmetic of
+the numpy emission it replaced, in the same order (the same starts, bit for bit, on the
+bundled scenes).
 
 With adaptive beam widths (render.beam_width), each path also carries its photon
 differentials (shoot/differentials.py): `step` turns them into its beams' widths, and
@@ -24,8 +25,9 @@ bounce ends them (`coherent` false): they belong to the new random numbers and l
 (docs/theory.md §7), so the path's later beams take the fixed radius r_1.
 
 Everything a range writes is indexed by path (or by the range's own slice of an output),
-and the energy ledger is summed per fixed-size block of paths (LEDGER_BLOCK), so the result
-never depends on how a step is cut into ranges, or on how many threads ran them.
+each path draws from its own stream (`rng.path_stream`), and the energy ledger is summed per
+fixed-size block of paths (LEDGER_BLOCK), so the result never depends on how a step is cut
+into ranges, or on how many threads ran them.
 """
 
 from __future__ import annotations
