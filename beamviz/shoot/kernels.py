@@ -5,7 +5,9 @@ The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather 
 scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); `step` does the same
 work path by path, all of a path's step (free flight, medium, surface, roulette) in one
 sweep over a range [lo, hi) of the wavefront, without temporaries. The kernels hold no GIL
-(`nogil`), so ranges of one step run on several threads.
+(`nogil`), so ranges of one step run on several threads. The per-path helpers take scalars:
+a helper that takes arrays and branches costs two atomic reference counts per array and
+call (numba does not prune them), more than the rest of its work.
 
 Each kernel reproduces, per path, the numpy formulas of `shoot/media.py` (free flight, the
 one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s basis) and
@@ -49,7 +51,7 @@ from beamviz.scene.prepare import (
     NULL,
     VACUUM,
 )
-from beamviz.shoot.media import EXP_LIMIT
+from beamviz.shoot.media import EXP_LIMIT, slab_span
 from beamviz.shoot.rng import path_stream, path_uniform
 from beamviz.shoot.tracking import track_path
 
@@ -118,25 +120,8 @@ def _hg_cos(g, u):
 
 
 @_jit
-def _slab(near, far, lo, hi, p, w, slack):
-    """One axis of `media.box_exit`: (near, far) narrowed to the slab [lo, hi] (widened by
-    `slack`) of the ray p + t w. Scalars only, like the kernels' other per-path helpers: a
-    helper that takes arrays and branches costs two atomic reference counts per array and
-    call (numba does not prune them), more than the rest of its work."""
-    t1 = (lo - slack - p) / w
-    t2 = (hi + slack - p) / w
-    t_lo = min(t1, t2)
-    t_hi = max(t1, t2)
-    if not math.isnan(t_lo):
-        near = max(near, t_lo)
-    if not math.isnan(t_hi):
-        far = min(far, t_hi)
-    return near, far
-
-
-@_jit
 def _box_exit(near, far):
-    """`media.box_exit` of the (near, far) span `_slab` left."""
+    """`media.box_exit` of the (near, far) span the three `media.slab_span` left."""
     return far if near <= 0.0 and far >= 0.0 else 0.0
 
 
@@ -251,7 +236,8 @@ def emit(lo, hi, choice_u, u, kind, position, direction, cos_max, aperture_radiu
 @_jit
 def _corners(triangles, vertex_normal, k):
     """Triangle k's corners (x0, y0, z0, x1, ..., z2) and vertex normals, as 18 scalars:
-    one basic block, so that the reference counts of the two arrays are pruned (`_slab`)."""
+    one basic block, so that the reference counts of the two arrays are pruned (see the
+    module's notes)."""
     return (triangles[k, 0, 0], triangles[k, 0, 1], triangles[k, 0, 2],
             triangles[k, 1, 0], triangles[k, 1, 1], triangles[k, 1, 2],
             triangles[k, 2, 0], triangles[k, 2, 1], triangles[k, 2, 2],
@@ -367,7 +353,7 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
 
     Each path's events are those the separate kernels of each stage gave before they were
     joined into one sweep, and each ledger row gets its terms in the same order. The loop
-    is flat, and its helpers take scalars (see `_slab`)."""
+    is flat, and its helpers take scalars (see the module's notes)."""
     nb = beam_row + lo
     np_ = lo
     nph = lo
@@ -386,12 +372,11 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
         leaked[i] = False
         in_grid = False
         if m != VACUUM:
-            near, far = _slab(-np.inf, np.inf, bound_min[m, 0], bound_max[m, 0],
-                              pos[i, 0], dirs[i, 0], eps)
-            near, far = _slab(near, far, bound_min[m, 1], bound_max[m, 1], pos[i, 1],
-                              dirs[i, 1], eps)
-            near, far = _slab(near, far, bound_min[m, 2], bound_max[m, 2], pos[i, 2],
-                              dirs[i, 2], eps)
+            # The medium's bounds, widened by eps.
+            near, far = -np.inf, np.inf
+            for k in range(3):
+                near, far = slab_span(near, far, bound_min[m, k] - eps, bound_max[m, k] + eps,
+                                      pos[i, k], dirs[i, k])
             bound = _box_exit(near, far)
             if bound < t[i]:
                 leaked[i] = True
@@ -400,9 +385,9 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
                 # The beam is short, ending at the delta-tracked collision: Tr_b / pdf = 1.
                 in_grid = True
                 d[i], drawn, missed = track_path(
-                    stream, end[i], m, pos[i, 0],
-                    pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1], dirs[i, 2], majorant,
-                    sigma_t, voxels, grid_offsets, grid_shapes, grid_min, grid_max)
+                    stream, end[i], m, pos[i, 0], pos[i, 1], pos[i, 2], dirs[i, 0],
+                    dirs[i, 1], dirs[i, 2], majorant, sigma_t, voxels, grid_offsets,
+                    grid_shapes, grid_min, grid_max)
                 tentative += drawn
                 outside += missed
             else:

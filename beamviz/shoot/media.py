@@ -8,6 +8,9 @@ media never produce 0/0 (docs/theory.md §6).
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 EXP_LIMIT = 700.0  # exp() argument cap: keeps ratios of tiny exponentials finite
@@ -73,6 +76,20 @@ def box_span(box_min: np.ndarray, box_max: np.ndarray, origins: np.ndarray,
     far = np.maximum(t1, t2)
     near = np.where(np.isnan(near), -np.inf, near).max(axis=1)
     far = np.where(np.isnan(far), np.inf, far).min(axis=1)
+    return near, far
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def slab_span(near, far, lo, hi, p, w):
+    """One axis of `box_span` for one ray, compiled (the shooter's kernels and delta
+    tracking call it per path, three times): (near, far) narrowed to the slab [lo, hi] of
+    the ray p + t w. An axis whose distances are nan (a ray in the plane of one of the
+    slab's faces) does not limit the span, as there."""
+    t1 = (lo - p) / w
+    t2 = (hi - p) / w
+    if not math.isnan(t1) and not math.isnan(t2):
+        near = max(near, min(t1, t2))
+        far = min(far, max(t1, t2))
     return near, far
 
 

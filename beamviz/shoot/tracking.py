@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from beamviz.scene.prepare import MediaTable
+from beamviz.shoot.media import slab_span
 from beamviz.shoot.rng import path_stream, path_uniform
 
 # A path's numbers in a step (rng.path_stream): 0-5 are the step's own (kernels.step: the
@@ -57,19 +58,6 @@ def delta_track(media: MediaTable, medium: np.ndarray, origins: np.ndarray,
 _jit = numba.njit(cache=True, error_model="numpy")  # x / 0 is ±inf or nan, as in numpy
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _span_axis(near, far, lo, hi, p, w):
-    """One axis of `media.box_span`: (near, far) narrowed to the slab [lo, hi] of the ray
-    p + t w. An axis whose distances are nan (a ray in the plane of one of the slab's faces)
-    does not limit the span, as there."""
-    t1 = (lo - p) / w
-    t2 = (hi - p) / w
-    if not math.isnan(t1) and not math.isnan(t2):
-        near = max(near, min(t1, t2))
-        far = min(far, max(t1, t2))
-    return near, far
-
-
 @numba.njit(cache=True, inline="always")
 def _axis(p, lo, hi, n):
     """One axis of `scene.density.trilinear`: (i0, i1, fraction), i0 = -1 outside the box."""
@@ -104,9 +92,8 @@ def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxel
                shapes, grid_min, grid_max):
     """Delta tracking of the ray o + t d in grid medium m up to tmax, drawing from `stream`
     (`rng.path_stream`; numbers FIRST_TRACKING_NUMBER + 2k and + 2k + 1 for tentative
-    collision k): (the collision
-    distance, inf if the ray reaches tmax first; tentative collisions drawn; 1 if none of
-    the grid box is ahead, else 0).
+    collision k): (the collision distance, inf if the ray reaches tmax first; tentative
+    collisions drawn; 1 if none of the grid box is ahead, else 0).
 
     Tracking runs only where the ray is inside its medium's grid box (`media.box_span`): the
     density is zero outside it, so no tentative collision there could be accepted. This
@@ -114,9 +101,9 @@ def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxel
     the geometry, and `tmax` may be inf), which would otherwise draw MAX_TENTATIVE rejected
     collisions."""
     near, far = -np.inf, np.inf
-    near, far = _span_axis(near, far, grid_min[m, 0], grid_max[m, 0], o0, d0)
-    near, far = _span_axis(near, far, grid_min[m, 1], grid_max[m, 1], o1, d1)
-    near, far = _span_axis(near, far, grid_min[m, 2], grid_max[m, 2], o2, d2)
+    near, far = slab_span(near, far, grid_min[m, 0], grid_max[m, 0], o0, d0)
+    near, far = slab_span(near, far, grid_min[m, 1], grid_max[m, 1], o1, d1)
+    near, far = slab_span(near, far, grid_min[m, 2], grid_max[m, 2], o2, d2)
     t = max(near, 0.0)
     end = min(tmax, far)
     if not end > t:

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy import stats
 
-from beamviz.shoot.media import collision_weight, pass_through_weight, sample_free_flight
+from beamviz.shoot.media import (
+    box_span,
+    collision_weight,
+    pass_through_weight,
+    sample_free_flight,
+    slab_span,
+)
 
 SIGMA_T = np.array([0.5, 1.0, 2.5])
 SIGMA_S = np.array([0.4, 0.5, 2.0])
@@ -57,3 +65,24 @@ def test_thick_medium_weights_stay_finite():
     assert np.all(np.isfinite(w)) and np.all(w >= 0)
     w = pass_through_weight(sig_t, np.array([False]), np.array([50.0]))
     assert np.all(np.isfinite(w)) and np.all(w >= 0)
+
+
+def test_the_compiled_slab_test_is_box_span():
+    """`slab_span` three times is `box_span` on the box [0, 1]³, edge cases included: along
+    x, origins outside, inside and on either face, with directions ±0 (parallel to the
+    slab), ±1 and inf; then random rays."""
+    cases = np.array(list(itertools.product([-1.0, -0.0, 0.0, 0.5, 1.0, 2.0],
+                                            [0.0, -0.0, 1.0, -1.0, np.inf])))
+    rng = np.random.default_rng(4)
+    origins = np.concatenate([np.c_[cases[:, 0], np.full((len(cases), 2), 0.5)],
+                              rng.normal(size=(200, 3))])
+    directions = np.concatenate([np.c_[cases[:, 1], np.zeros((len(cases), 2))],
+                                 rng.normal(size=(200, 3))])
+    lo, hi = np.zeros((len(origins), 3)), np.ones((len(origins), 3))
+    with np.errstate(invalid="ignore"):
+        near, far = box_span(lo, hi, origins, directions)
+    for i in range(len(origins)):
+        got = (-np.inf, np.inf)
+        for k in range(3):
+            got = slab_span(*got, 0.0, 1.0, origins[i, k], directions[i, k])
+        assert got == (near[i], far[i]), (origins[i], directions[i])
