@@ -367,18 +367,19 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
 
         counts = team.run(cast_and_step, ranges)
         beams.close_gaps(ranges, counts)
-        dropped_nonfinite += sum(c[4] for c in counts)
-        dropped_empty += sum(c[5] for c in counts)
-        tentative += sum(c[6] for c in counts)
-        outside += sum(c[7] for c in counts)
         out.collect(ranges, counts, points, photons)
+        *_, cracked_count, nonfinite, empty, drawn, missed = map(sum, zip(*counts, strict=True))
+        dropped_nonfinite += nonfinite
+        dropped_empty += empty
+        tentative += drawn
+        outside += missed
 
         # A medium always ends at a surface inside its bounds. A path that went past
         # them first (no hit at all, or the next hit outside) has left through a crack
         # in the geometry, and its medium id is stale: its segment in the medium ended
         # at the bounds, and past them it goes on in whatever medium is there (never
         # the old one).
-        if any(c[3] for c in counts):
+        if cracked_count:
             cracked = np.flatnonzero(state[:n] == kernels.CRACKED)
             leaked_paths += len(cracked)
             past = pos[cracked] + dirs[cracked] * (end[cracked, None] + eps)
