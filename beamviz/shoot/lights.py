@@ -36,12 +36,11 @@ def light_probabilities(lights: LightTable) -> np.ndarray:
 
 
 def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
-                    run=None, ranges: list[tuple[int, int]] | None = None,
-                    streams: SplitDraws | None = None) -> Emission:
+                    run=None, ranges: list[tuple[int, int]] | None = None) -> Emission:
     """Sample n light path starts (all three light kinds; the per-path work is
     `kernels.emit`). `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the
     paths (a thread pool's map, say), `ranges` (default: RANGE paths each), and each range
-    draws its own random numbers (`streams`, over `rng`); the starts do not depend on
+    draws its own random numbers (`SplitDraws` over `rng`); the starts do not depend on
     them."""
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
@@ -71,7 +70,7 @@ def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
 
     if ranges is None:
         ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
-    streams = SplitDraws(rng) if streams is None else streams
+    streams = SplitDraws(rng)
     jobs = list(zip(ranges, streams.split(ranges, 1, 3), strict=True))
     if run is None:
         for job in jobs:

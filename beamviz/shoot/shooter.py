@@ -42,7 +42,7 @@ from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import STREAM_PATHS, STREAM_SHOOT, SplitDraws, pass_key, pass_rng
+from beamviz.shoot.rng import STREAM_PATHS, STREAM_SHOOT, pass_key, pass_rng
 
 log = logging.getLogger(__name__)
 
@@ -288,9 +288,8 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
            store_beams: bool) -> ShotPass:
     """`shoot_pass` with its generator made and its threads (`team`) found."""
     settings = prepared.settings
-    streams = SplitDraws(rng)
     emission = sample_emission(prepared.lights, rng, n_paths, run=team.run,
-                               ranges=_ranges(n_paths, threads), streams=streams)
+                               ranges=_ranges(n_paths, threads))
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
     ledger = EnergyLedger(emitted=np.ascontiguousarray(emission.power.T).sum(axis=1))
