@@ -5,16 +5,15 @@ The numpy version of a step spent 90 % of a pass in array bookkeeping (a gather 
 scatter per quantity and per case, BENCHMARKS.md "Shooter profile"); `step` does the same
 work path by path, all of a path's step (free flight, medium, surface, roulette) in one
 sweep over a range [lo, hi) of the wavefront, without temporaries. The kernels hold no GIL
-(`nogil`), so ranges of one step run on several threads. The per-path helpers take scalars:
-a helper that takes arrays and branches costs two atomic reference counts per array and
-call (numba does not prune them), more than the rest of its work.
+(`nogil`), so ranges of one step run on several threads, and keep no reference counts
+(`_jit`), so those threads share no counters.
 
 Each kernel reproduces, per path, the numpy formulas of `shoot/media.py` (free flight, the
 one-sample spectral MIS weights), `shoot/phase.py` (HG sampling, Duff et al.'s basis) and
 `shoot/surfaces.py` (diffuse, mirror, Fresnel dielectric), which stay the documented
 reference and are unit-tested on their own (on the bundled scenes and from the same
 numbers, the kernels gave the same events as the numpy step, with values within a few
-ulps: libm against numpy's own exp and log). `cross_media` mirrors
+ulps: libm against numpy's own exp and log). `medium_across` mirrors
 `PreparedScene.medium_across` (tested against it); `emit` does the per-path arithmetic of
 the numpy emission it replaced, in the same order (the same starts, bit for bit, on the
 bundled scenes).
@@ -69,7 +68,11 @@ L_MEDIUM, L_SURFACE, L_ESCAPED, L_TRUNCATED, L_ROULETTE = 0, 1, 2, 3, 4
 # a block (the ranges of a step start at multiples of it).
 LEDGER_BLOCK = 256
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+# Compiled without numba's runtime (`_nrt=False`, as register_jitable's docs show): the
+# kernels allocate nothing, and with it every array handed to a helper costs two atomic
+# reference counts per call, counters the threads share: a fifth of a step's time on one
+# thread (BENCHMARKS.md, "Reference counts in the step").
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
 
 @_jit
@@ -235,9 +238,7 @@ def emit(lo, hi, choice_u, u, kind, position, direction, cos_max, aperture_radiu
 
 @_jit
 def _corners(triangles, vertex_normal, k):
-    """Triangle k's corners (x0, y0, z0, x1, ..., z2) and vertex normals, as 18 scalars:
-    one basic block, so that the reference counts of the two arrays are pruned (see the
-    module's notes)."""
+    """Triangle k's corners (x0, y0, z0, x1, ..., z2) and vertex normals, as 18 scalars."""
     return (triangles[k, 0, 0], triangles[k, 0, 1], triangles[k, 0, 2],
             triangles[k, 1, 0], triangles[k, 1, 1], triangles[k, 1, 2],
             triangles[k, 2, 0], triangles[k, 2, 1], triangles[k, 2, 2],
@@ -279,35 +280,26 @@ def _shading_normal(corners, p0, p1, p2, n0, n1, n2):
 
 
 @_jit
-def cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
-                back_medium, box_of, has_box, box_min, box_max, medium):
-    """The medium past the surface each `crossed` path in [lo, hi) went through (`to_front`:
-    travelling towards the side its normal points to), as `PreparedScene.medium_across`: the
-    surface's side medium, or past a medium box's face the medium whose box strictly holds
-    the point (the last such, as there)."""
-    for i in range(lo, hi):
-        if not crossed[i]:
-            continue
-        surf = triangle_surface[tri[i]]
-        side = front_medium[surf] if to_front[i] else back_medium[surf]
-        if box_of[surf] != VACUUM:
-            inner = VACUUM
-            for m in range(len(has_box)):
-                if not has_box[m]:
-                    continue
-                inside = True
-                for k in range(3):
-                    inside = inside and box_min[m, k] < pos[i, k] < box_max[m, k]
-                if inside:
-                    inner = m
-            if inner != VACUUM:
-                side = inner
-        medium[i] = side
+def medium_across(surf, to_front, p0, p1, p2, front_medium, back_medium, box_of, has_box,
+                  box_min, box_max):
+    """The medium past surface `surf` for a path that crossed it at p (`to_front`: towards
+    the side its normal points to), as `PreparedScene.medium_across`: the surface's side
+    medium, or past a medium box's face the medium whose box strictly holds the point (the
+    last such, as there)."""
+    side = front_medium[surf] if to_front else back_medium[surf]
+    if box_of[surf] == VACUUM:
+        return side
+    inner = VACUUM
+    for m in range(len(has_box)):
+        if (has_box[m] and box_min[m, 0] < p0 < box_max[m, 0]
+                and box_min[m, 1] < p1 < box_max[m, 1] and box_min[m, 2] < p2 < box_max[m, 2]):
+            inner = m
+    return side if inner == VACUUM else inner
 
 
 @_jit
 def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initial_max,
-         diff, coherent, t, tri, end, d, leaked, state, alive, crossed, to_front,
+         diff, coherent, t, tri, end, state, alive,
          sigma_t, sigma_s, grey, scatters, g, heterogeneous, bound_min, bound_max,
          majorant, voxels, grid_offsets, grid_shapes, grid_min, grid_max,
          triangle_surface, triangle_normal, triangles, vertex_normal, kind, albedo, ior,
@@ -337,9 +329,8 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
        path's differentials while they are `coherent` (a medium collision ends them),
        clamped to [width_min, width_max].
     3. The surface (state AT_SURFACE): scatter (state COLLIDED: any non-NULL surface) or
-       cross it (CROSSED_NULL, `crossed`), and a crossing path takes the medium behind it
-       (`cross_media`, after the loop; `to_front`: it travels towards the side the normal
-       points to). A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997
+       cross it (CROSSED_NULL), and a crossing path takes the medium behind it
+       (`medium_across`). A diffuse bounce is the adjoint of the shading-normal BSDF (Veach 1997
        §5.3, p. 155; docs/estimators.md "Shading normals"): directions are drawn ∝ cos
        about the shading normal n_s, and the weight is albedo · (|wi·n_s|/|wi·n_g|) ·
        (|wo·n_g|/|wo·n_s|), wi toward the light, wo the new direction. The first factor,
@@ -352,8 +343,7 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
        the emitted power (`alive`: the paths that go on).
 
     Each path's events are those the separate kernels of each stage gave before they were
-    joined into one sweep, and each ledger row gets its terms in the same order. The loop
-    is flat, and its helpers take scalars (see the module's notes)."""
+    joined into one sweep, and each ledger row gets its terms in the same order."""
     nb = beam_row + lo
     np_ = lo
     nph = lo
@@ -365,11 +355,11 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
         m = medium[i]
         stream = path_stream(key, path[i], step_index)
         # Where the segment ends (`end`: the surface hit, or the medium's bounds for a path
-        # that left through a crack, `leaked`), and the free-flight distance `d` (inf
+        # that left through a crack, `leaked`), and the free-flight distance `di` (inf
         # outside media).
         end[i] = t[i]
-        d[i] = np.inf
-        leaked[i] = False
+        di = np.inf
+        leaked = False
         in_grid = False
         if m != VACUUM:
             # The medium's bounds, widened by eps.
@@ -379,12 +369,12 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
                                       pos[i, k], dirs[i, k])
             bound = _box_exit(near, far)
             if bound < t[i]:
-                leaked[i] = True
+                leaked = True
                 end[i] = bound
             if heterogeneous[m]:
                 # The beam is short, ending at the delta-tracked collision: Tr_b / pdf = 1.
                 in_grid = True
-                d[i], drawn, missed = track_path(
+                di, drawn, missed = track_path(
                     stream, end[i], m, pos[i, 0], pos[i, 1], pos[i, 2], dirs[i, 0],
                     dirs[i, 1], dirs[i, 2], majorant, sigma_t, voxels, grid_offsets,
                     grid_shapes, grid_min, grid_max)
@@ -393,14 +383,14 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
             else:
                 channel = 0 if grey[m] else min(int(path_uniform(stream, 0) * 3), 2)
                 s = sigma_t[m, channel]
-                d[i] = -math.log1p(-path_uniform(stream, 1)) / s if s > 0 else np.inf
+                di = -math.log1p(-path_uniform(stream, 1)) / s if s > 0 else np.inf
         if m == VACUUM:
             state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
             if state[i] == ESCAPED:
                 for c in range(3):
                     _book(ledger, block, L_ESCAPED, c, power[i, c])
         else:
-            length = min(d[i], end[i]) if in_grid else end[i]
+            length = min(di, end[i]) if in_grid else end[i]
             if scatters[m] and length > 0 and store_beams:
                 verdict = beam_verdict(pos[i, 0], pos[i, 1], pos[i, 2], dirs[i, 0], dirs[i, 1],
                                        dirs[i, 2], length, power[i, 0], power[i, 1],
@@ -427,8 +417,7 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
                     dropped_nonfinite += 1
                 else:
                     dropped_empty += 1
-            if d[i] < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
-                di = d[i]
+            if di < end[i]:  # Medium collision: σs Tr / pdf, then a new direction by HG.
                 for c in range(3):
                     old = power[i, c]
                     if grey[m]:
@@ -465,7 +454,7 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
                             w = 0.0
                         power[i, c] = old * w
                         _book(ledger, block, L_MEDIUM, c, old - power[i, c])
-                if leaked[i]:
+                if leaked:
                     state[i] = CRACKED
                 elif tri[i] == MISS:
                     state[i] = ESCAPED
@@ -568,10 +557,10 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
             side = -eps if cross else eps
             pos[i, 0], pos[i, 1], pos[i, 2] = h0 + f0 * side, h1 + f1 * side, h2 + f2 * side
             state[i] = CROSSED_NULL if kd == NULL else COLLIDED
-            crossed[i] = cross
-            to_front[i] = cos_n > 0
-        else:
-            crossed[i] = False
+            if cross:  # into the medium on the surface's far side
+                medium[i] = medium_across(surf, cos_n > 0, pos[i, 0], pos[i, 1], pos[i, 2],
+                                          front_medium, back_medium, box_of, has_box,
+                                          box_min, box_max)
         # Count the scattering event (state COLLIDED), stop paths past `max_bounces`, play
         # Russian roulette on the throughput relative to the emitted power.
         live = state[i] != ESCAPED
@@ -595,9 +584,6 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
                         power[i, c] = old / q
                         _book(ledger, block, L_ROULETTE, c, -(power[i, c] - old))
         alive[i] = live and (power[i, 0] > 0 or power[i, 1] > 0 or power[i, 2] > 0)
-    # Crossing a surface puts the path in the medium on its far side.
-    cross_media(lo, hi, crossed, to_front, tri, triangle_surface, pos, front_medium,
-                back_medium, box_of, has_box, box_min, box_max, medium)
     return (nb - beam_row - lo, np_ - lo, nph - lo, cracked, dropped_nonfinite, dropped_empty,
             tentative, outside)
 
@@ -622,7 +608,8 @@ def compact(alive, pos, dirs, power, medium, bounce, path, initial_max, diff, co
             path[j] = path[i]
             initial_max[j] = initial_max[i]
             if carry_diff:
-                diff[j] = diff[i]
+                for c in range(diff.shape[1]):
+                    diff[j, c] = diff[i, c]
                 coherent[j] = coherent[i]
         j += 1
     return j

@@ -333,13 +333,11 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.rando
     beams = _BeamRecords(4 * n_paths if store_beams else 0)
     out = _StepOutputs(n_paths, store_points, store_surface_photons)
     # Each step's work arrays, sized for the first (the wavefront only shrinks).
-    t, end, d = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths)
+    t, end, alive = np.empty(n_paths), np.empty(n_paths), np.empty(n_paths, bool)
     tri, state = np.empty(n_paths, np.int64), np.empty(n_paths, np.int64)
-    leaked, alive, crossed, to_front = (np.empty(n_paths, bool) for _ in range(4))
     # What kernels.step reads and writes of the paths, in its order.
     rows = (paths.pos, paths.dir, paths.power, paths.medium, paths.bounce, paths.path,
-            paths.initial_max, paths.diff, paths.coherent, t, tri, end, d, leaked,
-            state, alive, crossed, to_front)
+            paths.initial_max, paths.diff, paths.coherent, t, tri, end, state, alive)
     points: list[PointBatch] = []
     # A pass at 10⁴ paths takes 3.7 times the first step's blocks over all its steps.
     ledger_blocks = _LedgerBlocks(4 * -(-n_paths // kernels.LEDGER_BLOCK))

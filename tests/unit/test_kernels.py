@@ -14,22 +14,20 @@ from beamviz.shoot.rng import pass_rng
 from tests.unit.test_medium_boundaries import SCENE
 
 
-def _cross_media(prepared, tri, to_front, pos):
+def _kernel_media_across(prepared, tri, to_front, pos):
+    """kernels.medium_across for each crossing: the media past surfaces of triangles `tri`."""
     stab = prepared.surfaces
     boxes = [md.box for md in prepared.scene.media]
-    medium = np.full(len(tri), -7, np.int64)
-    crossed = np.ones(len(tri), bool)
-    crossed[::5] = False  # left alone
-    kernels.cross_media(
-        0, len(tri), crossed, to_front, tri, prepared.triangle_surface.astype(np.int64), pos,
-        stab.front_medium.astype(np.int64), stab.back_medium.astype(np.int64),
-        stab.box_of.astype(np.int64), np.array([b is not None for b in boxes]),
-        np.array([b.min if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3),
-        np.array([b.max if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3), medium)
-    return medium, crossed
+    tables = (stab.front_medium.astype(np.int64), stab.back_medium.astype(np.int64),
+              stab.box_of.astype(np.int64), np.array([b is not None for b in boxes]),
+              np.array([b.min if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3),
+              np.array([b.max if b else (0, 0, 0) for b in boxes], float).reshape(-1, 3))
+    surface = prepared.triangle_surface[tri]
+    return np.array([kernels.medium_across(int(s), bool(f), *p, *tables)
+                     for s, f, p in zip(surface, to_front, pos, strict=True)], np.int64)
 
 
-def test_cross_media_is_medium_across():
+def test_the_kernels_medium_across_is_the_scenes():
     """Touching boxes (smoke on haze), a box of fog, and media filling closed shapes."""
     scenes = (prepare(scene_from_dict(SCENE)), prepare(load_scene("scenes/spotlight_fog.toml")),
               prepare(load_scene("scenes/underwater.toml")))
@@ -42,14 +40,12 @@ def test_cross_media_is_medium_across():
         pos = prepared.engine.centre + np.where(rng.random((n, 1)) < 0.5,
                                                 rng.uniform(-3, 3, (n, 3)),
                                                 rng.uniform(-0.5, 0.5, (n, 3)))
-        medium, crossed = _cross_media(prepared, tri, to_front, pos)
-        expected = prepared.medium_across(prepared.triangle_surface[tri[crossed]],
-                                          to_front[crossed], pos[crossed])
-        assert np.array_equal(medium[crossed], expected)
-        assert np.all(medium[~crossed] == -7)
+        medium = _kernel_media_across(prepared, tri, to_front, pos)
+        expected = prepared.medium_across(prepared.triangle_surface[tri], to_front, pos)
+        assert np.array_equal(medium, expected)
         assert len(np.unique(expected)) > 1
-        surface = prepared.triangle_surface[tri[crossed]]
-        side = np.where(to_front[crossed], prepared.surfaces.front_medium[surface],
+        surface = prepared.triangle_surface[tri]
+        side = np.where(to_front, prepared.surfaces.front_medium[surface],
                         prepared.surfaces.back_medium[surface])
         assert k > 0 or np.any(expected != side)  # the box that holds the point decided
 
