@@ -51,7 +51,7 @@ from beamviz.scene.prepare import (
     VACUUM,
 )
 from beamviz.shoot.media import EXP_LIMIT, slab_span
-from beamviz.shoot.rng import path_stream, path_uniform
+from beamviz.shoot.rng import path_exponential, path_stream, path_uniform
 from beamviz.shoot.tracking import track_path
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
@@ -383,7 +383,7 @@ def step(lo, hi, step_index, key, pos, dirs, power, medium, bounce, path, initia
             else:
                 channel = 0 if grey[m] else min(int(path_uniform(stream, 0) * 3), 2)
                 s = sigma_t[m, channel]
-                di = -math.log1p(-path_uniform(stream, 1)) / s if s > 0 else np.inf
+                di = path_exponential(stream, 1) / s if s > 0 else np.inf
         if m == VACUUM:
             state[i] = ESCAPED if tri[i] == MISS else AT_SURFACE
             if state[i] == ESCAPED:

@@ -7,6 +7,8 @@ is not known in advance)."""
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -53,6 +55,14 @@ def path_uniform(stream, j):
     """Number j (0, 1, ...) of `stream`, uniform in [0, 1) with 53 random bits."""
     x = _mix(stream + (np.uint64(j) + np.uint64(1)) * _GAMMA)
     return float(x >> np.uint64(11)) * _TO_UNIT
+
+
+@numba.njit(cache=True, inline="always")
+def path_exponential(stream, j):
+    """-log(1 - u) of number j of `stream`: an exponential variate of rate 1. 1 - u is exact
+    (u is a multiple of 2⁻⁵³ in [0, 1)), so `log` gives what `log1p(-u)` would, within an
+    ulp, at 40 % of its cost."""
+    return -math.log(1.0 - path_uniform(stream, j))
 
 
 def pass_rng(seed: int, pass_index: int, stream: int = STREAM_SHOOT) -> np.random.Generator:

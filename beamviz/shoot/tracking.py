@@ -18,7 +18,7 @@ import numpy as np
 
 from beamviz.scene.prepare import MediaTable
 from beamviz.shoot.media import slab_span
-from beamviz.shoot.rng import path_stream, path_uniform
+from beamviz.shoot.rng import path_exponential, path_stream, path_uniform
 
 # A path's numbers in a step (rng.path_stream): 0-5 are the step's own (kernels.step: the
 # free flight, the new direction, the Fresnel choice, roulette), delta tracking's follow.
@@ -112,7 +112,7 @@ def track_path(stream, tmax, m, o0, o1, o2, d0, d1, d2, majorant, sigma_t, voxel
     if not bound > 0:
         return np.inf, 0, 0
     for k in range(MAX_TENTATIVE):
-        t += -np.log1p(-path_uniform(stream, FIRST_TRACKING_NUMBER + 2 * k)) / bound
+        t += path_exponential(stream, FIRST_TRACKING_NUMBER + 2 * k) / bound
         if not t < end:
             return np.inf, k + 1, 0
         density = _density(voxels, offsets[m], shapes[m], grid_min[m], grid_max[m],
