@@ -62,12 +62,22 @@ class GpuRow:
         return self.beams / (self.ms_per_pass / 1e3)
 
 
-def _best_of(repeats: int, fn) -> float:
-    best = np.inf
-    for _ in range(repeats):
+# The raw cast rate and the shooter's are each the best over at least this much timed work.
+# A batch of raw casts takes 25 ms and a shooter pass 6 ms: three of each would sample the
+# shooter over a quarter of the time, and on a shared machine the fastest of three short
+# runs mostly measures how busy the machine was (BENCHMARKS.md, "The bench's samples").
+RATE_SECONDS = 0.3
+
+
+def _best_of(repeats: int, fn, min_seconds: float = 0.0) -> float:
+    """The shortest of at least `repeats` timed calls of fn, and of as many more as it takes
+    for them to add up to `min_seconds`."""
+    best, spent, calls = np.inf, 0.0, 0
+    while calls < repeats or spent < min_seconds:
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        seconds = time.perf_counter() - t0
+        best, spent, calls = min(best, seconds), spent + seconds, calls + 1
     return best
 
 
@@ -77,14 +87,15 @@ def raycast_rate(prepared: PreparedScene, n: int = 200_000) -> float:
     origins = prepared.lights.position[rng.integers(0, prepared.lights.count, n)]
     dirs = rng.normal(size=(n, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    seconds = _best_of(3, lambda: prepared.engine.intersect(origins, dirs))
+    seconds = _best_of(3, lambda: prepared.engine.intersect(origins, dirs), RATE_SECONDS)
     return n / seconds
 
 
 def shooter_rate(prepared: PreparedScene, paths: int) -> tuple[float, float]:
-    """(beams/s, light paths/s) of one pass of `paths` light paths (best of 3)."""
+    """(beams/s, light paths/s) of one pass of `paths` light paths (the best pass over
+    RATE_SECONDS, as the raw rate)."""
     beams = len(shoot_pass(prepared, 1, paths).beams)
-    seconds = _best_of(3, lambda: shoot_pass(prepared, 1, paths))
+    seconds = _best_of(3, lambda: shoot_pass(prepared, 1, paths), RATE_SECONDS)
     return beams / seconds, paths / seconds
 
 
