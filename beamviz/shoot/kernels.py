@@ -51,7 +51,7 @@ from beamviz.scene.prepare import (
     VACUUM,
 )
 from beamviz.shoot.media import EXP_LIMIT, slab_span
-from beamviz.shoot.rng import EMISSION_STEP, path_exponential, path_stream, path_uniform
+from beamviz.shoot.rng import path_exponential, path_stream, path_uniform
 from beamviz.shoot.tracking import track_path
 
 MISS = -1  # beamviz.raycast.MISS (not imported: raycast pulls in Embree)
@@ -201,36 +201,34 @@ def _refract_differentials(diff, i, eta, cos_i, cos_t, e0, e1, e2):
 
 
 @_jit
-def emit(lo, hi, key, kind, position, direction, cos_max, aperture_radius, light_power, prob,
-         cdf, light_medium, which, origin, dirs, power, medium):
+def emit(lo, hi, choice_u, u, kind, position, direction, cos_max, aperture_radius, light_power,
+         prob, cdf, light_medium, which, origin, dirs, power, medium):
     """Light path i in [lo, hi) starts at light `which[i]`, the first whose cumulative
-    probability `cdf` exceeds number 0 of its emission stream,
-    `rng.path_stream(key, i, EMISSION_STEP)` (numbers 1-2 place its start): a point light
-    uniformly over the sphere, a spot light uniformly in solid angle inside its cone, a
-    directional light on its aperture disk; power Φ / (p_light · N)."""
+    probability `cdf` exceeds choice_u[i] (`lights.sample_emission`, whose random numbers
+    these are: choice_u (N,), u (N, 3)): a point light uniformly over the sphere, a spot
+    light uniformly in solid angle inside its cone, a directional light on its aperture
+    disk; power Φ / (p_light · N)."""
     n = len(which)
     for i in range(lo, hi):
-        stream = path_stream(key, i, EMISSION_STEP)
-        w = np.searchsorted(cdf, path_uniform(stream, 0), side="right")
+        w = np.searchsorted(cdf, choice_u[i], side="right")
         which[i] = w
         k = kind[w]
-        u0, u1 = path_uniform(stream, 1), path_uniform(stream, 2)
         for c in range(3):
             origin[i, c] = position[w, c]
             power[i, c] = light_power[w, c] / (prob[w] * n)
         medium[i] = light_medium[w]
         if k == LIGHT_POINT:
-            dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(0.0, 0.0, 1.0, 1.0 - 2.0 * u0,
-                                                         TWO_PI * u1)
+            dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(0.0, 0.0, 1.0, 1.0 - 2.0 * u[i, 0],
+                                                         TWO_PI * u[i, 1])
         elif k == LIGHT_SPOT:
-            cos = 1.0 - u0 * (1.0 - cos_max[w])
+            cos = 1.0 - u[i, 0] * (1.0 - cos_max[w])
             dirs[i, 0], dirs[i, 1], dirs[i, 2] = _around(direction[w, 0], direction[w, 1],
-                                                         direction[w, 2], cos, TWO_PI * u1)
+                                                         direction[w, 2], cos, TWO_PI * u[i, 1])
         elif k == LIGHT_DIRECTIONAL:
             a0, a1, a2 = direction[w, 0], direction[w, 1], direction[w, 2]
             t, s = _basis(a0, a1, a2)
-            radius = aperture_radius[w] * math.sqrt(u0)
-            phi = TWO_PI * u1
+            radius = aperture_radius[w] * math.sqrt(u[i, 0])
+            phi = TWO_PI * u[i, 1]
             x = radius * math.cos(phi)
             y = radius * math.sin(phi)
             for c in range(3):

@@ -12,6 +12,7 @@ import numpy as np
 
 from beamviz.scene.prepare import LightTable
 from beamviz.shoot import kernels
+from beamviz.shoot.rng import SplitDraws
 
 RANGE = 16384  # paths per call of the kernel, where the caller gives no ranges
 
@@ -34,22 +35,22 @@ def light_probabilities(lights: LightTable) -> np.ndarray:
     return flux / total if total > 0 else np.zeros_like(flux)
 
 
-def sample_emission(lights: LightTable, key: int, n: int, *, run=None,
-                    ranges: list[tuple[int, int]] | None = None) -> Emission:
+def sample_emission(lights: LightTable, rng: np.random.Generator, n: int, *,
+                    run=None, ranges: list[tuple[int, int]] | None = None) -> Emission:
     """Sample n light path starts (all three light kinds; the per-path work is
-    `kernels.emit`), path i from its own counter-based stream,
-    `rng.path_stream(key, i, rng.EMISSION_STEP)` (key: the pass's `rng.pass_key` for
-    STREAM_PATHS, whose other steps are the paths'). `run(fn, ranges)`, when given,
-    calls fn on each (lo, hi) range of the paths (a thread pool's map, say), `ranges`
-    (default: RANGE paths each); the starts do not depend on them."""
+    `kernels.emit`). `run(fn, ranges)`, when given, calls fn on each (lo, hi) range of the
+    paths (a thread pool's map, say), `ranges` (default: RANGE paths each), and each range
+    draws its own random numbers (`SplitDraws` over `rng`); the starts do not depend on
+    them."""
     prob = light_probabilities(lights)
     if n == 0 or prob.sum() == 0:
         z = np.zeros((0, 3))
         return Emission(z, z, z, np.zeros(0, np.int64), np.zeros(0, np.int64))
-    # The light choice: the first light whose cumulative probability exceeds a uniform
-    # number.
+    # The light choice of rng.choice(count, n, p=prob), whose numbers are the first draw:
+    # the first light whose cumulative probability exceeds a uniform number.
     cdf = prob.cumsum()
     cdf /= cdf[-1]
+    choice_u, u = np.empty(n), np.empty((n, 3))
     which = np.empty(n, np.int64)
     origin, direction, power = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     medium = np.empty(n, np.int64)
@@ -60,16 +61,21 @@ def sample_emission(lights: LightTable, key: int, n: int, *, run=None,
              np.ascontiguousarray(lights.aperture_radius, float),
              np.ascontiguousarray(lights.power, float), prob, cdf,
              np.ascontiguousarray(lights.medium, np.int64))
-    key = np.uint64(key)
 
-    def fill(r):
-        kernels.emit(r[0], r[1], key, *table, which, origin, direction, power, medium)
+    def fill(job):  # each range's numbers of the two draws, drawn by its thread
+        (lo, hi), (choice_gen, start_gen) = job
+        choice_gen.random(out=choice_u[lo:hi])
+        start_gen.random(out=u[lo:hi])
+        kernels.emit(lo, hi, choice_u, u, *table, which, origin, direction, power, medium)
 
     if ranges is None:
         ranges = [(lo, min(lo + RANGE, n)) for lo in range(0, n, RANGE)]
+    streams = SplitDraws(rng)
+    jobs = list(zip(ranges, streams.split(ranges, 1, 3), strict=True))
     if run is None:
-        for r in ranges:
-            fill(r)
+        for job in jobs:
+            fill(job)
     else:
-        run(fill, ranges)
+        run(fill, jobs)
+    streams.done(ranges, 1, 3)
     return Emission(origin, direction, power, medium, which)

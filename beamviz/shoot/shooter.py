@@ -42,7 +42,7 @@ from beamviz.scene.prepare import VACUUM, PreparedScene
 from beamviz.shoot import kernels
 from beamviz.shoot.differentials import DIFFERENTIAL_COLUMNS, emission_differentials
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import STREAM_PATHS, pass_key
+from beamviz.shoot.rng import STREAM_PATHS, STREAM_SHOOT, pass_key, pass_rng
 
 log = logging.getLogger(__name__)
 
@@ -276,19 +276,19 @@ def shoot_pass(prepared: PreparedScene, pass_index: int, n_paths: int | None = N
     """
     settings = prepared.settings
     n_paths = settings.beams_per_pass if n_paths is None else n_paths
+    rng = pass_rng(settings.seed, pass_index, STREAM_SHOOT)
     threads = max(1, shooter_threads() if threads is None else threads)
     team = _Team(_pool(threads - 1) if threads > 1 else None)
-    return _shoot(prepared, pass_index, n_paths, team, threads, store_points,
+    return _shoot(prepared, pass_index, n_paths, rng, team, threads, store_points,
                   store_surface_photons, store_beams)
 
 
-def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, team: _Team, threads: int,
-           store_points: bool, store_surface_photons: bool, store_beams: bool) -> ShotPass:
-    """`shoot_pass` with its threads (`team`) found."""
+def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, rng: np.random.Generator,
+           team: _Team, threads: int, store_points: bool, store_surface_photons: bool,
+           store_beams: bool) -> ShotPass:
+    """`shoot_pass` with its generator made and its threads (`team`) found."""
     settings = prepared.settings
-    # The root of every light path's numbers in this pass, its emission's and its steps'.
-    path_key = np.uint64(pass_key(settings.seed, pass_index, STREAM_PATHS))
-    emission = sample_emission(prepared.lights, path_key, n_paths, run=team.run,
+    emission = sample_emission(prepared.lights, rng, n_paths, run=team.run,
                                ranges=_ranges(n_paths, threads))
     # Per channel, pairwise (a sum down axis 0 of an (N, 3) array would be a running one,
     # 1e-12 off at 10⁵ paths: more than the ledger's own compensated sums).
@@ -343,6 +343,7 @@ def _shoot(prepared: PreparedScene, pass_index: int, n_paths: int, team: _Team, 
     ledger_blocks = _LedgerBlocks(4 * -(-n_paths // kernels.LEDGER_BLOCK))
     photons: list[SurfacePhotonBatch] = []
     leaked_paths = dropped_nonfinite = dropped_empty = tentative = outside = 0
+    path_key = np.uint64(pass_key(settings.seed, pass_index, STREAM_PATHS))
     engine = prepared.engine
     pos, dirs, med = paths.pos, paths.dir, paths.medium
 

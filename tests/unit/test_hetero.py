@@ -13,7 +13,7 @@ from beamviz.scene.density import trilinear
 from beamviz.scene.load import scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot.lights import sample_emission
-from beamviz.shoot.rng import STREAM_PATHS, pass_key
+from beamviz.shoot.rng import STREAM_PATHS, pass_key, pass_rng
 from beamviz.shoot.shooter import shoot_pass
 from beamviz.shoot.tracking import delta_track, march_optical_depth, march_step
 from tests.hetero_scenes import BASE, constant_grid_scene, homogeneous_scene, smoke_scene
@@ -59,8 +59,7 @@ def test_the_shooter_tracks_each_path_in_its_own_stream(tmp_path):
     path's collision (or at the surface), on one thread or two, whatever ran before."""
     prepared = prepare(smoke_scene(tmp_path))
     n = 3000
-    emission = sample_emission(prepared.lights,
-                               pass_key(prepared.settings.seed, 2, STREAM_PATHS), n)
+    emission = sample_emission(prepared.lights, pass_rng(prepared.settings.seed, 2), n)
     for threads in (1, 2):
         beams = shoot_pass(prepared, 2, n, threads=threads).beams
         first = beams.data[beams["bounce"] == 0]

@@ -10,7 +10,7 @@ from beamviz.scene.load import load_scene, scene_from_dict
 from beamviz.scene.prepare import prepare
 from beamviz.shoot import kernels
 from beamviz.shoot.lights import light_probabilities, sample_emission
-from beamviz.shoot.rng import EMISSION_STEP, STREAM_PATHS, pass_key, path_stream, path_uniform
+from beamviz.shoot.rng import pass_rng
 from tests.unit.test_medium_boundaries import SCENE
 
 
@@ -50,23 +50,20 @@ def test_the_kernels_medium_across_is_the_scenes():
         assert k > 0 or np.any(expected != side)  # the box that holds the point decided
 
 
-def test_the_light_choice_follows_the_light_probabilities():
-    """ocean's five lights, of unequal flux and one of them dark: path i takes the first light
-    whose cumulative probability exceeds number 0 of its emission stream, on one range or
-    several, and the lights are chosen in proportion to their flux (each count within 5
-    standard deviations of its binomial mean; the dark light never)."""
+def test_the_light_choice_is_numpys_weighted_choice():
+    """ocean's five lights, of unequal flux and one of them dark: the kernel's light choice
+    is rng.choice(count, n, p) from the same numbers, on one range or several, and the
+    generator ends where that choice and the starts' (n, 3) numbers leave it."""
     lights = prepare(load_scene("scenes/ocean.toml")).lights
     lights = replace(lights, power=lights.power * np.array([[1.0], [0.0], [3.0], [0.5], [1.0]]))
     prob = light_probabilities(lights)
     assert prob[1] == 0 and len(set(prob[prob > 0])) > 1
-    n = 20_000
-    key = pass_key(3, 1, STREAM_PATHS)
-    u = np.array([path_uniform(np.uint64(path_stream(np.uint64(key), i, EMISSION_STEP)), 0)
-                  for i in range(n)])
-    expected = np.searchsorted(np.cumsum(prob) / prob.sum(), u, side="right")
+    n = 5000
+    reference = pass_rng(3, 1)
+    expected = reference.choice(lights.count, size=n, p=prob)
+    reference.random((n, 3))
     for ranges in ([(0, n)], [(0, 1024), (1024, 4096), (4096, n)]):
-        emission = sample_emission(lights, key, n, ranges=ranges)
+        rng = pass_rng(3, 1)
+        emission = sample_emission(lights, rng, n, ranges=ranges)
         assert np.array_equal(emission.light, expected)
-    counts = np.bincount(emission.light, minlength=lights.count)
-    assert counts[1] == 0
-    assert np.all(np.abs(counts - n * prob) <= 5 * np.sqrt(n * prob * (1 - prob)))
+        assert rng.bit_generator.state == reference.bit_generator.state

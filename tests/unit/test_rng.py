@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from beamviz.shoot.rng import EMISSION_STEP, path_exponential, path_stream, path_uniform
-from beamviz.shoot.shooter import MAX_STEPS
+from beamviz.shoot.rng import path_exponential, path_stream, path_uniform
 
 
 def test_path_exponential_is_minus_log1p_of_the_uniform_within_an_ulp():
@@ -21,8 +20,3 @@ def test_path_exponential_is_minus_log1p_of_the_uniform_within_an_ulp():
     expected = -np.log1p(-u)
     assert np.all(np.abs(e - expected) <= np.spacing(expected))
     assert abs(e.mean() - 1.0) < 4.0 / np.sqrt(n)
-
-
-def test_the_emission_stream_is_past_every_step():
-    """A light path's emission numbers never coincide with those of one of its steps."""
-    assert MAX_STEPS < EMISSION_STEP < 2 ** 24

@@ -10,6 +10,7 @@ import numpy as np
 from beamviz.beams import BEAM_DTYPE
 from beamviz.scene.prepare import prepare
 from beamviz.shoot import kernels, shooter
+from beamviz.shoot.rng import SplitDraws, pass_rng
 from beamviz.shoot.shooter import MIN_RANGE, _BeamRecords, _ranges
 from tests.scenes import fog_box
 
@@ -67,6 +68,33 @@ def test_ranges_cover_the_step_in_whole_ledger_blocks():
             assert all(lo % kernels.LEDGER_BLOCK == 0 and hi > lo for lo, hi in ranges)
             assert len(ranges) <= threads
             assert len(ranges) == 1 or min(hi - lo for lo, hi in ranges) >= MIN_RANGE // 2
+
+
+def test_split_draws_are_one_draw():
+    """Each range draws its own rows of one draw or of consecutive ones (the emission's
+    light choice, then its starts); together they are the draws of one thread, and the
+    generator goes on from where those leave it."""
+    def generator():
+        rng = pass_rng(4, 2)
+        rng.random(11)
+        return rng
+
+    for widths in ((6,), (1, 3)):
+        one = generator()
+        expected = [one.random((5000, w)) for w in widths]
+        after = one.random(3)
+        for ranges in ([(0, 5000)], [(0, 2048), (2048, 5000)],
+                       [(0, 1024), (1024, 2048), (2048, 5000)]):
+            split = generator()
+            streams = SplitDraws(split)
+            got = [np.empty((5000, w)) for w in widths]
+            jobs = list(zip(ranges, streams.split(ranges, *widths), strict=True))
+            for (lo, hi), gens in reversed(jobs):  # in any order
+                for draw, gen in zip(got, gens, strict=True):
+                    gen.random(out=draw[lo:hi])
+            streams.done(ranges, *widths)
+            assert all(np.array_equal(g, e) for g, e in zip(got, expected, strict=True))
+            assert np.array_equal(split.random(3), after)
 
 
 def test_the_kernels_drop_bad_beams_as_the_firewall_does(monkeypatch):
