@@ -633,9 +633,11 @@ def shots():
     return beams, pts
 
 
-def _run(name: str, g: float, size: int, passes: int, shots, checkpoints=()):
+def _run(name: str, g: float, size: int, passes: int, shots, checkpoints=(),
+         frozen: bool = False):
     """Average of passes 1..passes of estimator `name` (images (size², 3)) and the averages
-    at `checkpoints`; radius and marching offsets as the CPU backend draws them."""
+    at `checkpoints`; radius and marching offsets as the CPU backend draws them (`frozen`:
+    every pass at the first pass's radius)."""
     p = _scene(g, size)
     est = registry.get(name)
     s = p.settings
@@ -648,7 +650,7 @@ def _run(name: str, g: float, size: int, passes: int, shots, checkpoints=()):
             p.camera.position, frame.directions, frame.walk,
             beams[i - 1] if not est.needs_points else BeamBatch.empty(),
             pts[i - 1] if est.needs_points else PointBatch.concatenate([]), p.media,
-            radius_at(i, s.radius, s.alpha, est.dimension), s.kernel,
+            s.radius if frozen else radius_at(i, s.radius, s.alpha, est.dimension), s.kernel,
             pass_rng(s.seed, i, STREAM_ESTIMATOR))
         total += est.evaluate(x)
         if i in checkpoints:
@@ -710,11 +712,12 @@ def test_converges_to_quadrature_isotropic(shots, name):
     0.50, steeper than α = 0.8 (0.53–0.56); measured, bb1d gave 0.40 frozen and 0.48
     shrinking. What does tell them apart is the noise of single passes (docs/theory.md §3.3):
     Var_i ∝ r_i^-D', so passes N+1..4N are `predicted_variance_growth` times noisier than
-    passes 1..N (1.11–1.37 by estimator) and a frozen radius gives 1. The measured growth
-    must show at least half of the predicted excess and at most twice it. Measured on these
-    shots: within +0.005 of the prediction for point data and +0.03–0.04 for beam data (the
-    same beams give 0.98–1.08 with a frozen radius, so for the D = 3 beam estimators, whose
-    excess is 0.107, the check has a margin of only ~0.01 against a frozen radius)."""
+    passes 1..N (1.11–1.37 by estimator) and a frozen radius gives 1. On one set of shots
+    that growth scatters more than the effect: the same beams at a frozen radius gave
+    0.73–1.32 over six seed sets (one noisy pass among the first N moves it). So the growth
+    is measured against that of the same shots at the frozen radius, which shares their
+    passes' noise: it must show at least half of the predicted excess and at most twice it
+    (over those six seed sets: 1.09–1.13 for a prediction of 1.107, 1.30–1.41 for 1.352)."""
     points_data = name in POINT_DATA
     few, many = (POINT_FEW, POINT_MANY) if points_data else (FEW, MANY)
     img, at, ref = _run(name, 0.0, 16, many, shots, checkpoints=range(1, many + 1))
@@ -728,12 +731,19 @@ def test_converges_to_quadrature_isotropic(shots, name):
     ratio = rmse_many / rmse_few
     expected = predicted_rmse_ratio(name, few, many)
     assert 0.5 * expected < ratio < 1.4 * expected, (ratio, expected)
-    # Per-pass images from the running sums: pass i = i·mean_i − (i−1)·mean_(i−1).
-    passes = [at[1]] + [i * at[i] - (i - 1) * at[i - 1] for i in range(2, many + 1)]
-    mse = np.array([np.mean((p / ref - 1.0) ** 2) for p in passes])
-    growth = mse[few:].mean() / mse[:few].mean()
+    _, frozen, _ = _run(name, 0.0, 16, many, shots, checkpoints=range(1, many + 1),
+                        frozen=True)
+    growth = _variance_growth(at, ref, few, many) / _variance_growth(frozen, ref, few, many)
     excess = predicted_variance_growth(name, few, many) - 1.0
     assert 1.0 + 0.5 * excess < growth < 1.0 + 2.0 * excess, (growth, 1.0 + excess)
+
+
+def _variance_growth(at: dict, ref: np.ndarray, few: int, many: int) -> float:
+    """Mean squared relative error of single passes few+1..many over that of passes 1..few,
+    from the running averages `at` (pass i = i·mean_i − (i−1)·mean_(i−1))."""
+    passes = [at[1]] + [i * at[i] - (i - 1) * at[i - 1] for i in range(2, many + 1)]
+    mse = np.array([np.mean((p / ref - 1.0) ** 2) for p in passes])
+    return mse[few:].mean() / mse[:few].mean()
 
 
 @pytest.mark.parametrize("name", list(BLUR))
