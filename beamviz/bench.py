@@ -187,7 +187,9 @@ def pipeline_rows(prepared: PreparedScene, paths: int,
 def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str]]:
     """The viewer's cost of a camera move: the time from the move to its first pass (prepare
     the new view, a backend for it, one pass) against a steady pass, with the backend kept
-    (`prepare(reuse=)`, `GpuBackend.adopt`, as the viewer does) and rebuilt from scratch."""
+    (`prepare(reuse=)`, `GpuBackend.adopt`, as the viewer does) and rebuilt from scratch.
+    The steady passes and the moves (back and forth between two views) are each the best of
+    3, so that neither side of the ratio is one sample against the other's best."""
     scene = replace(prepared.scene, render=render_settings({"beams_per_pass": paths},
                                                            base=prepared.settings))
     first = prepare(scene)
@@ -195,19 +197,23 @@ def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str
     step = 0.01 * first.extent
     moved = replace(scene, camera=replace(cam, position=tuple(
         float(x) + step for x in cam.position)))
-    backend = GpuBackend(first)
-    try:
-        renderer = Renderer(first, backend)
-        renderer.run_pass(1)  # warm-up: shader compiles, buffer growth
-        steady = _best_of(2, lambda: renderer.run_pass(2))
-        t0 = time.perf_counter()
-        view = prepare(moved, reuse=first)
-        kept = backend.adopt(view)
-        if not kept:
+    view, backend, kept = first, GpuBackend(first), True
+
+    def move(target: Scene) -> None:
+        nonlocal view, backend, kept
+        view = prepare(target, reuse=view)
+        if not backend.adopt(view):
+            kept = False
             backend.close()
             backend = GpuBackend(view)
         Renderer(view, backend).run_pass(1)
-        adopted = time.perf_counter() - t0
+
+    try:
+        renderer = Renderer(first, backend)
+        renderer.run_pass(1)  # warm-up: shader compiles, buffer growth
+        steady = _best_of(3, lambda: renderer.run_pass(2))
+        targets = iter([moved, scene, moved])
+        adopted = _best_of(3, lambda: move(next(targets)))
         t0 = time.perf_counter()
         fresh_view = prepare(moved)
         fresh = GpuBackend(fresh_view, backend.ctx)
