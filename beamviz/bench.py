@@ -81,6 +81,19 @@ def _best_of(repeats: int, fn, min_seconds: float = 0.0) -> float:
     return best
 
 
+def _best_in_turns(repeats: int, fns: list[Callable[[], object]]) -> list[float]:
+    """The shortest of `repeats` timed calls of each of `fns`, called in turns, so that a
+    busy spell of the machine falls on all of them alike (for ratios of GPU stages, which
+    keep every core busy)."""
+    best = [np.inf] * len(fns)
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best
+
+
 def raycast_rate(prepared: PreparedScene, n: int = 200_000) -> float:
     """Embree nearest hits per second for rays leaving the lights in random directions."""
     rng = np.random.default_rng(0)
@@ -120,7 +133,7 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
             beams: BeamBatch = shoot_pass(prepared, 1, paths).beams
             instances = pack_beams(beams, cam.position, prepared.media,
                                    relative_widths(beams, prepared.settings))
-            timings, counts = [], []
+            draws, counts = [], []
             for splat in (backend.beam_pass, plain, fill):
                 def draw(splat=splat, instances=instances):
                     splat.upload(instances)
@@ -132,8 +145,9 @@ def gpu_rows(prepared: PreparedScene, path_counts: list[int], repeats: int = 3,
                     backend.ctx.finish()
                 draw()  # warm-up: shader compile, buffer growth
                 counts.append(samples.samples)
-                timings.append(_best_of(repeats, draw) * 1e3 if splat is not fill else 0.0)
-            rows.append(GpuRow(paths, len(beams), timings[0], timings[1],
+                draws.append(draw)
+            beam_s, plain_s = _best_in_turns(repeats, draws[:2])
+            rows.append(GpuRow(paths, len(beams), beam_s * 1e3, plain_s * 1e3,
                                shaded_fragments=counts[2], contributing_fragments=counts[0]))
             if on_row is not None:
                 on_row()
