@@ -19,6 +19,7 @@ the same run (machines are noisy; ratios travel better than seconds).
 
 from __future__ import annotations
 
+import itertools
 import resource
 import sys
 import time
@@ -69,29 +70,27 @@ class GpuRow:
 RATE_SECONDS = 0.3
 
 
-def _best_of(repeats: int, fn, min_seconds: float = 0.0) -> float:
-    """The shortest of at least `repeats` timed calls of fn, and of as many more as it takes
-    for them to add up to `min_seconds`."""
-    best, spent, calls = np.inf, 0.0, 0
-    while calls < repeats or spent < min_seconds:
-        t0 = time.perf_counter()
-        fn()
-        seconds = time.perf_counter() - t0
-        best, spent, calls = min(best, seconds), spent + seconds, calls + 1
-    return best
-
-
-def _best_in_turns(repeats: int, fns: list[Callable[[], object]]) -> list[float]:
-    """The shortest of `repeats` timed calls of each of `fns`, called in turns, so that a
-    busy spell of the machine falls on all of them alike (for ratios of GPU stages, which
-    keep every core busy)."""
-    best = [np.inf] * len(fns)
-    for _ in range(repeats):
+def _best_in_turns(repeats: int, fns: list[Callable[[], object]],
+                   min_seconds: float = 0.0) -> list[float]:
+    """The shortest timed call of each of `fns`, called in turns: at least `repeats` rounds,
+    and as many more as it takes for each one's calls to add up to `min_seconds`. Turns put
+    all of them in the same stretch of time, so a busy spell of the machine falls on each
+    alike (for ratios of GPU stages, which keep every core busy)."""
+    best, spent, rounds = [np.inf] * len(fns), [0.0] * len(fns), 0
+    while rounds < repeats or min(spent) < min_seconds:
         for k, fn in enumerate(fns):
             t0 = time.perf_counter()
             fn()
-            best[k] = min(best[k], time.perf_counter() - t0)
+            seconds = time.perf_counter() - t0
+            best[k], spent[k] = min(best[k], seconds), spent[k] + seconds
+        rounds += 1
     return best
+
+
+def _best_of(repeats: int, fn: Callable[[], object], min_seconds: float = 0.0) -> float:
+    """The shortest of at least `repeats` timed calls of fn, and of as many more as it takes
+    for them to add up to `min_seconds`."""
+    return _best_in_turns(repeats, [fn], min_seconds)[0]
 
 
 def raycast_rate(prepared: PreparedScene, n: int = 200_000) -> float:
@@ -226,7 +225,7 @@ def camera_move_rows(prepared: PreparedScene, paths: int) -> list[tuple[str, str
         renderer = Renderer(first, backend)
         renderer.run_pass(1)  # warm-up: shader compiles, buffer growth
         steady = _best_of(3, lambda: renderer.run_pass(2))
-        targets = iter([moved, scene, moved])
+        targets = itertools.cycle([moved, scene])
         adopted = _best_of(3, lambda: move(next(targets)))
         t0 = time.perf_counter()
         fresh_view = prepare(moved)
